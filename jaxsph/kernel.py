@@ -1,0 +1,67 @@
+"""Wendland C4 kernel in 1D, 2D and 3D (physics sheet §1, paper Eq. 1).
+
+``h`` is the compact support radius (Gadget / Dehnen & Aly convention): W = 0 for r >= h.
+
+    W(r, h) = sigma_d h^-d w(q),   q = r / h
+
+Gradients are written with ``w'(q)/q`` so that no 1/r appears (safe at r = 0 and under
+autodiff): grad_i W(r_ij, h) = sigma_d h^-(d+2) [w'(q)/q] r_ij.
+"""
+
+from __future__ import annotations
+
+import math
+
+import jax.numpy as jnp
+
+#: Normalisation sigma_d of the Wendland C4 kernel for d = 1, 2, 3.
+SIGMA = {1: 3.0 / 2.0, 2: 9.0 / math.pi, 3: 495.0 / (32.0 * math.pi)}
+
+
+def _w(q, dim: int):
+    """Shape function w(q), zero for q >= 1."""
+    s = jnp.clip(1.0 - q, 0.0, None)
+    if dim == 1:
+        return s**5 * (1.0 + 5.0 * q + 8.0 * q * q)
+    return s**6 * (1.0 + 6.0 * q + (35.0 / 3.0) * q * q)
+
+
+def _dw_over_q(q, dim: int):
+    """w'(q)/q, finite at q = 0, zero for q >= 1."""
+    s = jnp.clip(1.0 - q, 0.0, None)
+    if dim == 1:
+        return -14.0 * s**4 * (1.0 + 4.0 * q)
+    return -(56.0 / 3.0) * s**5 * (1.0 + 5.0 * q)
+
+
+def w(r, h, dim: int):
+    """Kernel value W(r, h) (sheet §1)."""
+    q = r / h
+    return SIGMA[dim] * _w(q, dim) / h**dim
+
+
+def w_self(h, dim: int):
+    """Self value W(0, h) = sigma_d / h^d."""
+    return SIGMA[dim] / h**dim
+
+
+def f_grad(r, h, dim: int):
+    """Scalar F with grad_i W(r_ij, h) = F * r_ij, i.e. F = W'(r)/r (F <= 0)."""
+    q = r / h
+    return SIGMA[dim] * _dw_over_q(q, dim) / h ** (dim + 2)
+
+
+def dw_dr(r, h, dim: int):
+    """Radial derivative dW/dr (<= 0)."""
+    return r * f_grad(r, h, dim)
+
+
+def dw_dh(r, h, dim: int):
+    """Smoothing-length derivative dW/dh = -sigma_d h^-(d+1) [d w(q) + q w'(q)] (sheet §1)."""
+    q = r / h
+    return -SIGMA[dim] * (dim * _w(q, dim) + q * q * _dw_over_q(q, dim)) / h ** (dim + 1)
+
+
+def volume_factor(dim: int) -> float:
+    """Volume of the unit d-ball: 2, pi, 4 pi / 3 (used by the fixed-kernel-mass condition)."""
+    return {1: 2.0, 2: math.pi, 3: 4.0 * math.pi / 3.0}[dim]
