@@ -1,0 +1,157 @@
+"""Run configuration: a frozen, typed dataclass whose defaults are the paper's values.
+
+Static choices (dimension, which terms are on, solver settings) decide the *structure* of the
+compiled step; numeric physics parameters are also collected in :class:`Params`, a pytree that
+is passed to the step so that ``jax.grad`` can differentiate with respect to them (κ, α, T0 …).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import NamedTuple
+
+import jax.numpy as jnp
+
+
+class ConfigError(ValueError):
+    """An invalid configuration; the message is one line naming the key, value and fix."""
+
+
+class Params(NamedTuple):
+    """Differentiable numeric parameters (leaves of a pytree).
+
+    ``kappa`` may be a scalar or a per-particle array (paper Eq. 9 uses κ_i + κ_j).
+    """
+
+    kappa: jnp.ndarray
+    alpha: jnp.ndarray
+    a: jnp.ndarray
+    b: jnp.ndarray
+    k_B: jnp.ndarray
+    T0: jnp.ndarray
+    n_ngb: jnp.ndarray
+    eta_acc: jnp.ndarray
+    eta_courant: jnp.ndarray
+    eta_u: jnp.ndarray
+    eta_cond: jnp.ndarray
+    dt_max: jnp.ndarray
+    dt_min: jnp.ndarray
+
+
+@dataclasses.dataclass(frozen=True)
+class Config:
+    """Everything that defines a run. Defaults: Pütz & Nielaba (2015), physics sheet §10.
+
+    **Physics** (paper units, k_B = 1, a = 2, b = 0.5):
+    - ``dim``: 1, 2 or 3 (the paper: 3).
+    - ``box``: periodic box side L (1.0).
+    - ``n_ngb``: neighbour number of the fixed-kernel-mass condition (250; sheet §3).
+    - ``kappa``: thermal conductivity κ (0.01; Eq. 9). ``conduction=False`` or κ = 0 compiles
+      no conduction pass.
+    - ``alpha``: artificial-viscosity strength α (1.0; Eq. 10). ``viscosity=False`` drops it.
+    - ``a``, ``b``, ``k_B``: van der Waals constants (2, 0.5, 1; Eq. 11).
+    - ``T0``: thermostat target temperature (0.8).
+    - ``thermostat``: apply the scaling thermostat of Eq. 14 at every sync point (False).
+    - ``fixed_particles``: hold particles at rest (static conduction test): no momentum
+      equation, no drift, no neighbour rebuild (False).
+    - ``bias_correction``: Dehnen & Aly self-contribution correction (sheet §2); None means on
+      in 3D and off in 1D/2D where no constants are published.
+    - ``bias_dh_consistent``: include the correction's h-derivative in ∂ρ/∂h (False, as
+      Gadget-4; True makes the grad-h formalism exactly consistent).
+
+    **Time integration** (Eq. 13):
+    - ``eta_acc, eta_courant, eta_u`` = (0.0025, 0.15, 0.1); ``eta_cond`` (0.05) is the
+      explicit-conduction limit Δt ≤ η_c ρ k_B h² / κ.
+    - ``dt_max`` (1e-4), ``dt_min`` (1e-9: a smaller criterion stops the run).
+    - ``fixed_dt``: always step with ``dt_max`` (False).
+
+    **Smoothing-length solve and neighbours**:
+    - ``h_iters`` (1) Newton iterations per step from the previous h; if any particle is not
+      converged to ``h_tol`` (1e-6 relative), ``h_extra_iters`` (20) more are run.
+    - ``h_init_iters`` (60): iterations of the first solve from the nominal h.
+    - ``h_margin`` (0.1): relative growth of h allowed between neighbour rebuilds.
+    - ``skin`` (0.3): neighbour-list skin as a fraction of the mean smoothing length.
+    - ``capacity_multiplier`` (1.3): neighbour capacity over the measured maximum.
+    """
+
+    dim: int = 3
+    box: float = 1.0
+    n_ngb: float = 250.0
+    kappa: float = 0.01
+    alpha: float = 1.0
+    a: float = 2.0
+    b: float = 0.5
+    k_B: float = 1.0
+    T0: float = 0.8
+    thermostat: bool = False
+    conduction: bool = True
+    viscosity: bool = True
+    fixed_particles: bool = False
+    bias_correction: bool | None = None
+    bias_dh_consistent: bool = False
+    eta_acc: float = 0.0025
+    eta_courant: float = 0.15
+    eta_u: float = 0.1
+    eta_cond: float = 0.05
+    dt_max: float = 1e-4
+    dt_min: float = 1e-9
+    fixed_dt: bool = False
+    h_iters: int = 1
+    h_extra_iters: int = 20
+    h_init_iters: int = 60
+    h_tol: float = 1e-6
+    h_margin: float = 0.06
+    skin: float = 0.15
+    capacity_multiplier: float = 1.3
+
+    def replace(self, **changes) -> Config:
+        """A copy with ``changes`` applied (the dataclass is frozen)."""
+        return dataclasses.replace(self, **changes)
+
+    @property
+    def use_bias_correction(self) -> bool:
+        return self.dim == 3 if self.bias_correction is None else bool(self.bias_correction)
+
+    @property
+    def use_conduction(self) -> bool:
+        """Static: is a conduction pass compiled at all (off for κ = 0)."""
+        return self.conduction and float(self.kappa) != 0.0
+
+    @property
+    def use_viscosity(self) -> bool:
+        return self.viscosity and float(self.alpha) != 0.0
+
+    def params(self, dtype=jnp.float64) -> Params:
+        """The numeric parameters as a differentiable pytree."""
+        names = Params._fields
+        return Params(*(jnp.asarray(getattr(self, k), dtype=dtype) for k in names))
+
+    def validate(self, n: int | None = None) -> Config:
+        """Reject invalid values with a one-line :class:`ConfigError`; return self."""
+        _check(self.dim in (1, 2, 3), "dim", self.dim, "1, 2 or 3")
+        _check(self.box > 0, "box", self.box, "> 0")
+        _check(self.n_ngb > 1, "n_ngb", self.n_ngb, "> 1")
+        if n is not None:
+            _check(n > 0, "n", n, "> 0")
+            _check(self.n_ngb < n, "n_ngb", self.n_ngb, f"< the particle count n = {n}")
+        _check(self.kappa >= 0, "kappa", self.kappa, ">= 0")
+        _check(self.alpha >= 0, "alpha", self.alpha, ">= 0")
+        _check(self.a >= 0, "a", self.a, ">= 0")
+        _check(self.b > 0, "b", self.b, "> 0")
+        _check(self.k_B > 0, "k_B", self.k_B, "> 0")
+        _check(self.T0 > 0, "T0", self.T0, "> 0")
+        _check(self.dt_max > 0, "dt_max", self.dt_max, "> 0")
+        _check(0 < self.dt_min <= self.dt_max, "dt_min", self.dt_min, "in (0, dt_max]")
+        for k in ("eta_acc", "eta_courant", "eta_u", "eta_cond", "h_tol", "h_margin", "skin"):
+            _check(getattr(self, k) > 0, k, getattr(self, k), "> 0")
+        _check(
+            self.capacity_multiplier >= 1, "capacity_multiplier", self.capacity_multiplier, ">= 1"
+        )
+        for k in ("h_iters", "h_extra_iters", "h_init_iters"):
+            _check(getattr(self, k) >= 1, k, getattr(self, k), ">= 1 (an integer)")
+        return self
+
+
+def _check(ok: bool, key: str, value, allowed: str) -> None:
+    if not ok:
+        raise ConfigError(f"invalid {key} = {value!r}: allowed {allowed}")

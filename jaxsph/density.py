@@ -1,0 +1,111 @@
+"""Density summation, smoothing-length solve and grad-h factor (paper Eqs. 5, 7; sheet §2–3).
+
+rho_i = sum_j m_j W(r_ij, h_i)                           (Eq. 5, j = i included)
+rho_i <- rho_i - eps(N_ngb) m_i W(0, h_i)                (Dehnen & Aly 2012, 3D only)
+V_d h_i^d rho_i = N_ngb m_bar                            (fixed kernel mass)
+f_i = [1 + h_i / (d rho_i) d rho_i / d h_i]^-1           (Eq. 7)
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from . import kernel
+from .neighbours import pair_separations
+
+#: Dehnen & Aly (2012) C4 bias fit eps(N) = EPS_100 (N/100)^-ALPHA (sheet §2, 3D only).
+BIAS_EPS_100 = 0.01342
+BIAS_ALPHA = 1.579
+
+
+class DensityResult(NamedTuple):
+    """Outcome of the h solve: h, corrected rho, grad-h factor f, relative residual."""
+
+    h: jnp.ndarray
+    rho: jnp.ndarray
+    f: jnp.ndarray
+    residual: jnp.ndarray
+
+
+def bias_epsilon(n_ngb):
+    """eps(N_ngb) of the Dehnen & Aly C4 correction (3.158e-3 at N_ngb = 250)."""
+    return BIAS_EPS_100 * (n_ngb / 100.0) ** (-BIAS_ALPHA)
+
+
+def summation(r2, mask, mass, idx, h, dim):
+    """Raw rho_i and d rho_i / d h_i at fixed h (self term included)."""
+    r = jnp.sqrt(jnp.where(mask, r2, 0.0))
+    hi = h[:, None]
+    mj = jnp.where(mask, mass[idx], 0.0)
+    rho = mass * kernel.w_self(h, dim) + jnp.sum(mj * kernel.w(r, hi, dim), axis=1)
+    drho = mass * kernel.dw_dh(0.0, h, dim) + jnp.sum(mj * kernel.dw_dh(r, hi, dim), axis=1)
+    return rho, drho
+
+
+def _corrected(rho, drho, mass, h, dim, n_ngb, correct, dh_consistent):
+    if not correct:
+        return rho, drho
+    self_term = bias_epsilon(n_ngb) * mass * kernel.w_self(h, dim)
+    rho = rho - self_term
+    if dh_consistent:
+        drho = drho + dim * self_term / h
+    return rho, drho
+
+
+def grad_h_factor(rho, drho, h, dim):
+    """f_i of paper Eq. 7 with the Gadget-4 guard (f = 1 when the term is <= -0.9)."""
+    term = h * drho / (dim * rho)
+    return jnp.where(term > -0.9, 1.0 / (1.0 + term), 1.0)
+
+
+def h_tolerance(cfg, dtype) -> float:
+    """Convergence tolerance of the h solve: ``cfg.h_tol``, floored at 64 ulp of ``dtype``
+    (float32 sums of ~100 kernel terms carry ~1e-6 relative roundoff)."""
+    return max(float(cfg.h_tol), 64.0 * float(jnp.finfo(dtype).eps))
+
+
+@functools.partial(jax.jit, static_argnames=("cfg", "iters", "extra_iters"))
+def solve_h(pos, mass, h0, idx, mask, box, n_ngb, cfg, h_cap, iters, extra_iters):
+    """Solve the fixed-kernel-mass condition for every h by bounded Newton steps in log h.
+
+    Starts from ``h0`` and runs ``iters`` steps; if any particle is then unconverged
+    (relative residual > :func:`h_tolerance`) runs ``extra_iters`` more. Each step is clipped to a
+    factor 1.25 and h is capped at ``h_cap`` (the neighbour list's reach). Returns a
+    :class:`DensityResult`; the residual is for the returned h.
+    """
+    dim = pos.shape[1]
+    _, r2 = pair_separations(pos, idx, box)
+    target = n_ngb * jnp.mean(mass) / kernel.volume_factor(dim)
+    correct = cfg.use_bias_correction
+
+    def evaluate(h):
+        rho, drho = summation(r2, mask, mass, idx, h, dim)
+        return _corrected(rho, drho, mass, h, dim, n_ngb, correct, cfg.bias_dh_consistent)
+
+    def residual(h, rho):
+        return h**dim * rho / target - 1.0
+
+    def newton(_, h):
+        rho, drho = evaluate(h)
+        g = jnp.log(h**dim * rho / target)
+        slope = dim + h * drho / rho
+        slope = jnp.where(slope > 0.1 * dim, slope, dim)
+        step = jnp.clip(-g / slope, -0.22314355, 0.22314355)  # |step| <= log 1.25
+        return jnp.minimum(h * jnp.exp(step), h_cap)
+
+    h = jax.lax.fori_loop(0, iters, newton, h0)
+    rho, _ = evaluate(h)
+    bad = jnp.any(jnp.abs(residual(h, rho)) > h_tolerance(cfg, pos.dtype))
+    h = jax.lax.cond(bad, lambda x: jax.lax.fori_loop(0, extra_iters, newton, x), lambda x: x, h)
+    rho, drho = evaluate(h)
+    f = grad_h_factor(rho, drho, h, dim)
+    return DensityResult(h=h, rho=rho, f=f, residual=jnp.abs(residual(h, rho)))
+
+
+def nominal_h(rho, mass, n_ngb, dim):
+    """h from the fixed-kernel-mass condition at density ``rho`` (sheet §3)."""
+    return (n_ngb * mass / (kernel.volume_factor(dim) * rho)) ** (1.0 / dim)

@@ -1,0 +1,100 @@
+"""One pass over the neighbour pairs that assembles the enabled terms.
+
+Pair geometry (separations, kernel gradients) is computed once and shared by the pressure
+(:mod:`jaxsph.hydro`), viscous (:mod:`jaxsph.viscosity`) and conduction
+(:mod:`jaxsph.conduction`) terms; only the terms the configuration enables are traced.
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from . import conduction, hydro, kernel, viscosity
+from .neighbours import pair_separations, safe_norm
+
+
+class Rates(NamedTuple):
+    """Time derivatives: acc [N, d], dudt [N] (hydro + viscous), dudt_cond [N], vsig [N]."""
+
+    acc: jnp.ndarray
+    dudt: jnp.ndarray
+    dudt_cond: jnp.ndarray
+    vsig: jnp.ndarray
+
+
+class PairGeometry(NamedTuple):
+    dxs: list
+    r: jnp.ndarray
+    mj: jnp.ndarray
+    F_i: jnp.ndarray
+    F_j: jnp.ndarray
+
+    @property
+    def fbar(self):
+        """F of the symmetrised kernel gradient grad_i W_bar = F_bar r_ij."""
+        return 0.5 * (self.F_i + self.F_j)
+
+
+def pair_geometry(pos, mass, h, idx, mask, box) -> PairGeometry:
+    """Separations and kernel-gradient factors F(r, h_i), F(r, h_j) for the listed pairs."""
+    dim = pos.shape[1]
+    dxs, r2 = pair_separations(pos, idx, box)
+    r = safe_norm(r2, mask)
+    mj = jnp.where(mask, mass[idx], 0.0)
+    F_i = jnp.where(mask, kernel.f_grad(r, h[:, None], dim), 0.0)
+    F_j = jnp.where(mask, kernel.f_grad(r, h[idx], dim), 0.0)
+    return PairGeometry(dxs, r, mj, F_i, F_j)
+
+
+@jax.jit
+def conduction_pass(geo: PairGeometry, T, rho, idx, kappa):
+    """(du/dt)^cond of paper Eq. 9 on the given pair geometry."""
+    kij = conduction.pair_conductivity(kappa, idx)
+    return conduction.conduction_rate(kij, T, T[idx], rho, rho[idx], geo.mj, geo.fbar)
+
+
+@functools.partial(jax.jit, static_argnames=("use_viscosity", "use_conduction"))
+def hydro_pass(
+    pos,
+    vel,
+    mass,
+    h,
+    rho,
+    f,
+    T,
+    P,
+    c,
+    idx,
+    mask,
+    box,
+    params,
+    *,
+    use_viscosity: bool,
+    use_conduction: bool,
+) -> Rates:
+    """Accelerations and energy rates of Eqs. 6, 8 (+ Eq. 10, + Eq. 9 when enabled)."""
+    geo = pair_geometry(pos, mass, h, idx, mask, box)
+    vdotr = sum((vel[:, k][:, None] - vel[:, k][idx]) * geo.dxs[k] for k in range(pos.shape[1]))
+    A = hydro.pressure_factor(f, P, rho)
+    acc, dudt = hydro.pressure_terms(A, A[idx], geo.mj, geo.F_i, geo.F_j, geo.dxs, vdotr)
+
+    w = viscosity.approach_speed(vdotr, geo.r)
+    vsig_ij = viscosity.signal_velocity(c[:, None], c[idx], w)
+    interacting = mask & (geo.r < jnp.maximum(h[:, None], h[idx]))
+    vsig = jnp.maximum(jnp.max(jnp.where(interacting, vsig_ij, 0.0), axis=1), 2.0 * c)
+
+    if use_viscosity:
+        pi = viscosity.viscous_pi(params.alpha, vsig_ij, w, rho[:, None], rho[idx])
+        acc_v, dudt_v = viscosity.viscous_terms(pi, geo.mj, geo.fbar, geo.dxs, vdotr)
+        acc = [a + b for a, b in zip(acc, acc_v, strict=True)]
+        dudt = dudt + dudt_v
+
+    if use_conduction:
+        dudt_cond = conduction_pass(geo, T, rho, idx, params.kappa)
+    else:
+        dudt_cond = jnp.zeros_like(dudt)
+    return Rates(jnp.stack(acc, axis=1), dudt, dudt_cond, vsig)

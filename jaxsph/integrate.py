@@ -1,0 +1,452 @@
+"""Kick-drift-kick leapfrog, step assembly and the chunked ``lax.scan`` driver (sheet §7).
+
+A step is assembled from the terms the configuration enables:
+
+- dynamic runs: kick, drift, neighbour update, h solve (Eqs. 5, 7), EOS, one pair pass for
+  Eqs. 6, 8 (+10, +9), kick, conduction at the sync point, optional thermostat (Eq. 14);
+- ``fixed_particles`` (static conduction test): only the conduction pass (Eq. 9) and the
+  optional thermostat; no momentum equation, no drift, no neighbour rebuild, no h solve.
+
+Every step is a synchronisation point (global Δt = min of the Eq. 13 criteria and Δt_max).
+A step that produces an invalid state is not committed: the scan carries the last good state
+and a :class:`~jaxsph.errors.Status` naming the failure.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from . import eos, errors, forces, timestep
+from .config import Config, Params
+from .density import h_tolerance, nominal_h, solve_h
+from .neighbours import NeighbourBuilder, Neighbours, NeighbourSpec, initial_spec
+from .state import State
+from .thermostat import apply_thermostat
+
+
+class Carry(NamedTuple):
+    state: State
+    nbrs: Neighbours
+    status: errors.Status
+
+
+def refresh_eos(state: State, params: Params) -> State:
+    """T, P, c from the current u and rho (paper Eqs. 11, 12)."""
+    T = eos.temperature(state.u, state.rho, params.a, params.k_B)
+    P = eos.pressure(state.rho, T, params.a, params.b, params.k_B)
+    c = eos.sound_speed(state.rho, T, params.a, params.b, params.k_B)
+    return state._replace(T=T, P=P, c=c)
+
+
+def _failure(state: State, residual, dt_i, params: Params, cfg: Config):
+    """(code, bad-particle mask) of the checks of a freshly computed state."""
+    finite = (
+        jnp.all(jnp.isfinite(state.pos), axis=1)
+        & jnp.all(jnp.isfinite(state.vel), axis=1)
+        & jnp.isfinite(state.u)
+        & jnp.isfinite(state.rho)
+        & jnp.isfinite(state.h)
+    )
+    checks = [
+        (errors.NAN, ~finite),
+        (errors.DENSITY, state.rho * params.b >= 1.0),
+        (errors.TEMPERATURE, state.T <= 0.0),
+        (errors.H_SOLVE, residual > h_tolerance(cfg, state.u.dtype)),
+        (errors.TIMESTEP, dt_i < params.dt_min),
+    ]
+    code = jnp.zeros((), jnp.int32)
+    bad = jnp.zeros(state.u.shape, bool)
+    for c, b in checks:
+        code = code | jnp.where(jnp.any(b), c, 0).astype(jnp.int32)
+        bad = bad | b
+    return code, bad
+
+
+def _commit(old: Carry, new_state: State, new_nbrs: Neighbours, code, bad) -> Carry:
+    """Take the new state if healthy, else keep the old one and record the failure."""
+
+    def fail(_):
+        first = jnp.nonzero(bad, size=errors.N_REPORTED, fill_value=-1)[0].astype(jnp.int32)
+        status = errors.Status(
+            code=code,
+            step=new_state.step.astype(jnp.int32),
+            time=new_state.time,
+            count=jnp.sum(bad).astype(jnp.int32),
+            first=first,
+        )
+        return old._replace(status=status)
+
+    return jax.lax.cond(code == 0, lambda _: Carry(new_state, new_nbrs, old.status), fail, None)
+
+
+def _finish(state: State, residual, params: Params, cfg: Config):
+    """Thermostat, EOS refresh and next Δt; returns (state, per-particle Δt)."""
+    if cfg.thermostat:
+        state = apply_thermostat(state, params)
+    state = refresh_eos(state, params)
+    dt_i = timestep.particle_timesteps(
+        state, params, dynamic=not cfg.fixed_particles, conduction=cfg.use_conduction
+    )
+    dt = params.dt_max if cfg.fixed_dt else jnp.minimum(params.dt_max, jnp.min(dt_i))
+    return state._replace(dt=jnp.asarray(dt, state.time.dtype)), dt_i
+
+
+def _step_size(state: State, t_target):
+    """Δt for this step, shortened to land exactly on ``t_target``."""
+    remaining = t_target - state.time
+    return jnp.where(state.dt >= remaining * (1.0 - 1e-9), remaining, state.dt)
+
+
+def make_static_step(cfg: Config, builder: NeighbourBuilder):
+    """Step for particles held at rest: conduction (Eq. 9) and optional thermostat only."""
+    box = cfg.box
+
+    def step(carry: Carry, params: Params, t_target) -> Carry:
+        s = carry.state
+        dt = _step_size(s, t_target)
+        new = s
+        if cfg.use_conduction:
+            geo = forces.pair_geometry(s.pos, s.mass, s.h, carry.nbrs.idx, carry.nbrs.mask, box)
+            rate = forces.conduction_pass(geo, s.T, s.rho, carry.nbrs.idx, params.kappa)
+            new = new._replace(u=s.u + dt * rate, dudt_cond=rate)
+        new = new._replace(time=s.time + dt, step=s.step + 1)
+        new, dt_i = _finish(new, jnp.zeros_like(s.u), params, cfg)
+        code, bad = _failure(new, jnp.zeros_like(s.u), dt_i, params, cfg)
+        return _commit(carry, new, carry.nbrs, code, bad)
+
+    return step
+
+
+def make_dynamic_step(cfg: Config, builder: NeighbourBuilder):
+    """Full KDK step with neighbour update, h solve and the enabled pair terms."""
+    spec = builder.spec
+    box = cfg.box
+
+    def step(carry: Carry, params: Params, t_target) -> Carry:
+        s = carry.state
+        dt = _step_size(s, t_target)
+        vel_half = s.vel + 0.5 * dt * s.acc
+        u_half = s.u + 0.5 * dt * s.dudt
+        pos = jnp.mod(s.pos + dt * vel_half, box)
+        vel_pred = vel_half + 0.5 * dt * s.acc
+        u_pred = u_half + 0.5 * dt * s.dudt
+
+        nbrs = builder.update(carry.nbrs, pos, s.h)
+        h_cap = nbrs.h_ref * (1.0 + spec.margin)
+        dens = solve_h(
+            pos,
+            s.mass,
+            s.h,
+            nbrs.idx,
+            nbrs.mask,
+            box,
+            params.n_ngb,
+            cfg,
+            h_cap,
+            cfg.h_iters,
+            cfg.h_extra_iters,
+        )
+        cap_hit = jnp.any((dens.h >= h_cap) & (dens.residual > h_tolerance(cfg, pos.dtype)))
+        nbrs = nbrs._replace(cutoff_short=nbrs.cutoff_short | cap_hit)
+
+        T = eos.temperature(u_pred, dens.rho, params.a, params.k_B)
+        P = eos.pressure(dens.rho, T, params.a, params.b, params.k_B)
+        c = eos.sound_speed(dens.rho, T, params.a, params.b, params.k_B)
+        rates = forces.hydro_pass(
+            pos,
+            vel_pred,
+            s.mass,
+            dens.h,
+            dens.rho,
+            dens.f,
+            T,
+            P,
+            c,
+            nbrs.idx,
+            nbrs.mask,
+            box,
+            params,
+            use_viscosity=cfg.use_viscosity,
+            use_conduction=cfg.use_conduction,
+        )
+        vel = vel_half + 0.5 * dt * rates.acc
+        u = u_half + 0.5 * dt * rates.dudt
+        if cfg.use_conduction:
+            u = u + dt * rates.dudt_cond  # Eq. 9 integrated at the synchronisation point
+        new = s._replace(
+            pos=pos,
+            vel=vel,
+            u=u,
+            h=dens.h,
+            rho=dens.rho,
+            f=dens.f,
+            acc=rates.acc,
+            dudt=rates.dudt,
+            dudt_cond=rates.dudt_cond,
+            vsig=rates.vsig,
+            time=s.time + dt,
+            step=s.step + 1,
+        )
+        new, dt_i = _finish(new, dens.residual, params, cfg)
+        code, bad = _failure(new, dens.residual, dt_i, params, cfg)
+        return _commit(carry, new, nbrs, code, bad)
+
+    return step
+
+
+def neighbour_trouble(nbrs: Neighbours):
+    """True when the neighbour list overflowed or its reach became too short."""
+    return nbrs.overflow | nbrs.cutoff_short
+
+
+def make_chunk(step, n_steps: int):
+    """``lax.scan`` of ``n_steps`` steps towards ``t_target``; finished or failed steps are
+    skipped, as are steps after a neighbour problem (the driver then redoes the chunk)."""
+
+    def chunk(carry: Carry, params: Params, t_target) -> Carry:
+        def body(c, _):
+            active = (c.state.time < t_target) & (c.status.code == 0) & ~neighbour_trouble(c.nbrs)
+            return jax.lax.cond(active, lambda x: step(x, params, t_target), lambda x: x, c), None
+
+        out, _ = jax.lax.scan(body, carry, None, length=n_steps)
+        return out
+
+    return chunk
+
+
+class Simulation:
+    """A compiled run for one configuration and one neighbour spec.
+
+    Create with :func:`setup`. ``advance(carry, t)`` runs on the host with overflow retries;
+    ``run_steps(carry, params, n)`` is a pure, differentiable function of ``params``.
+    """
+
+    def __init__(self, cfg: Config, spec: NeighbourSpec, n: int):
+        self.cfg, self.spec, self.n = cfg, spec, n
+        self.builder = NeighbourBuilder(spec, n, cfg.dim)
+        make = make_static_step if cfg.fixed_particles else make_dynamic_step
+        self.step = make(cfg, self.builder)
+        self._chunks = {}
+
+    def chunk_fn(self, n_steps: int):
+        """The jitted chunk of ``n_steps`` steps (compiled once per length)."""
+        if n_steps not in self._chunks:
+            self._chunks[n_steps] = jax.jit(make_chunk(self.step, n_steps))
+        return self._chunks[n_steps]
+
+    def run_steps(self, carry: Carry, params: Params, n_steps: int) -> Carry:
+        """Exactly ``n_steps`` steps (no output-time target); differentiable in ``params``."""
+        return make_chunk(self.step, n_steps)(
+            carry, params, jnp.asarray(jnp.inf, carry.state.time.dtype)
+        )
+
+    def grown(self, nbrs: Neighbours, state: State) -> Simulation:
+        """A simulation with a larger neighbour spec after ``nbrs`` reported trouble."""
+        spec = self.spec
+        count = int(nbrs.max_count)
+        k_max = max(spec.k_max, math.ceil(count * spec.capacity_multiplier) + 4)
+        if bool(nbrs.overflow) and k_max == spec.k_max:
+            k_max = math.ceil(spec.k_max * 1.5)
+        extra = spec.extra_capacity
+        if bool(nbrs.big.did_buffer_overflow):
+            extra = max(2 * extra, 16)
+        margin, r_list = spec.margin, spec.r_list
+        if bool(nbrs.cutoff_short):
+            margin = min(2.0 * margin, 0.5)
+            r_list = max(r_list * 1.3, float(jnp.max(state.h)) * (1 + margin) * 1.15)
+        new = spec.grown(r_list=r_list, k_max=k_max, margin=margin, extra_capacity=extra)
+        return Simulation(self.cfg, new, self.n)
+
+    def fresh_neighbours(self, state: State) -> Neighbours:
+        return self.builder.allocate(state.pos, state.h)
+
+
+def _fit_neighbours(cfg, pos, h, spec):
+    """Allocate a neighbour list that does not overflow at ``pos``, ``h``."""
+    for _ in range(20):
+        builder = NeighbourBuilder(spec, pos.shape[0], cfg.dim)
+        nbrs = builder.allocate(pos, h)
+        count = int(nbrs.max_count)
+        k_fit = math.ceil(count * cfg.capacity_multiplier) + 4
+        if not bool(nbrs.overflow) and not bool(nbrs.cutoff_short):
+            if k_fit <= spec.k_max:
+                return spec, nbrs
+        spec = spec.grown(k_max=max(k_fit, spec.k_max))
+        if bool(nbrs.cutoff_short):
+            spec = spec.grown(r_list=float(jnp.max(h)) * (1 + spec.margin) * 1.15)
+        if bool(nbrs.big.did_buffer_overflow):
+            spec = spec.grown(extra_capacity=max(16, 2 * spec.extra_capacity))
+    raise RuntimeError("could not size the neighbour list")
+
+
+def initial_density(cfg: Config, pos, mass, params: Params):
+    """Converged h, rho, f for particles at ``pos`` (host loop; re-sizes the list as h moves).
+
+    Returns (spec, nbrs, DensityResult).
+    """
+    n, dim = pos.shape
+    rho_bar = float(jnp.sum(mass)) / cfg.box**dim
+    h = jnp.full((n,), nominal_h(rho_bar, float(jnp.mean(mass)), cfg.n_ngb, dim), pos.dtype)
+    solve = jax.jit(
+        lambda p, m, h0, idx, mask, cap: solve_h(
+            p,
+            m,
+            h0,
+            idx,
+            mask,
+            cfg.box,
+            params.n_ngb,
+            cfg,
+            cap,
+            cfg.h_init_iters,
+            cfg.h_extra_iters,
+        )
+    )
+    spec = initial_spec(h, cfg.box, cfg)
+    for _ in range(30):
+        spec, nbrs = _fit_neighbours(
+            cfg, pos, h, spec.grown(r_list=float(jnp.max(h)) * (1 + spec.margin) * 1.15)
+        )
+        cap = nbrs.h_ref * (1.0 + spec.margin)
+        dens = solve(pos, mass, h, nbrs.idx, nbrs.mask, cap)
+        hit = bool(jnp.any(dens.h >= cap * (1 - 1e-12)))
+        h = dens.h
+        if not hit and float(jnp.max(dens.residual)) <= h_tolerance(cfg, pos.dtype):
+            break
+    # rebuild at the converged h so the margin is fresh
+    spec, nbrs = _fit_neighbours(
+        cfg, pos, h, spec.grown(r_list=float(jnp.max(h)) * (1 + spec.margin) * 1.15)
+    )
+    return spec, nbrs, dens
+
+
+def setup(cfg: Config, pos, mass, *, vel=None, u=None, T=None, ids=None, dtype=None):
+    """Initial state, neighbours and a :class:`Simulation` for particles at ``pos``.
+
+    **Arguments:** ``pos`` [N, d] in [0, box); ``mass`` [N] or scalar; either ``u`` [N] or
+    ``T`` (scalar or [N]; then u = k_B T - a rho with the SPH density, sheet open point 6).
+
+    **Returns:** ``(sim, carry)`` with ``carry`` a :class:`Carry`.
+    """
+    dtype = dtype or (jnp.float64 if jax.config.read("jax_enable_x64") else jnp.float32)
+    pos = jnp.asarray(pos, dtype)
+    n, dim = pos.shape
+    if dim != cfg.dim:
+        from .config import ConfigError
+
+        raise ConfigError(f"invalid pos: {dim}-dimensional positions for dim = {cfg.dim}")
+    cfg.validate(n)
+    if cfg.box < 2.0 * _support_estimate(cfg, n):
+        from .config import ConfigError
+
+        raise ConfigError(
+            f"invalid box = {cfg.box}: smaller than two support radii "
+            f"(2 h = {2 * _support_estimate(cfg, n):.3g}); use more particles or fewer n_ngb"
+        )
+    params = cfg.params(dtype)
+    mass = jnp.broadcast_to(jnp.asarray(mass, dtype), (n,))
+    spec, nbrs, dens = initial_density(cfg, pos, mass, params)
+    if u is None:
+        if T is None:
+            raise ValueError("setup needs either u or T")
+        u = eos.internal_energy(
+            jnp.broadcast_to(jnp.asarray(T, dtype), (n,)), dens.rho, params.a, params.k_B
+        )
+    u = jnp.asarray(u, dtype)
+    vel = jnp.zeros_like(pos) if vel is None else jnp.asarray(vel, dtype)
+    ids = jnp.arange(n, dtype=jnp.int32) if ids is None else jnp.asarray(ids)
+    zeros = jnp.zeros((n,), dtype)
+    state = State(
+        pos=pos,
+        vel=vel,
+        u=u,
+        mass=mass,
+        h=dens.h,
+        rho=dens.rho,
+        f=dens.f,
+        T=zeros,
+        P=zeros,
+        c=zeros,
+        acc=jnp.zeros_like(pos),
+        dudt=zeros,
+        dudt_cond=zeros,
+        vsig=zeros,
+        ids=ids,
+        time=jnp.zeros((), dtype),
+        step=jnp.zeros((), jnp.int32),
+        dt=jnp.asarray(cfg.dt_max, dtype),
+    )
+    state = refresh_eos(state, params)
+    state = initial_rates(cfg, state, nbrs, params)
+    sim = Simulation(cfg, spec, n)
+    return sim, Carry(state, nbrs, errors.Status.healthy(dtype))
+
+
+def initial_rates(cfg: Config, state: State, nbrs: Neighbours, params: Params) -> State:
+    """Rates and Δt of the initial state (the leapfrog needs a^0 and (du/dt)^0)."""
+    if cfg.fixed_particles:
+        if cfg.use_conduction:
+            geo = forces.pair_geometry(state.pos, state.mass, state.h, nbrs.idx, nbrs.mask, cfg.box)
+            state = state._replace(
+                dudt_cond=forces.conduction_pass(geo, state.T, state.rho, nbrs.idx, params.kappa)
+            )
+    else:
+        r = forces.hydro_pass(
+            state.pos,
+            state.vel,
+            state.mass,
+            state.h,
+            state.rho,
+            state.f,
+            state.T,
+            state.P,
+            state.c,
+            nbrs.idx,
+            nbrs.mask,
+            cfg.box,
+            params,
+            use_viscosity=cfg.use_viscosity,
+            use_conduction=cfg.use_conduction,
+        )
+        state = state._replace(acc=r.acc, dudt=r.dudt, dudt_cond=r.dudt_cond, vsig=r.vsig)
+    dt_i = timestep.particle_timesteps(
+        state, params, dynamic=not cfg.fixed_particles, conduction=cfg.use_conduction
+    )
+    dt = cfg.dt_max if cfg.fixed_dt else jnp.minimum(params.dt_max, jnp.min(dt_i))
+    return state._replace(dt=jnp.asarray(dt, state.time.dtype))
+
+
+def _support_estimate(cfg: Config, n: int) -> float:
+    from .kernel import volume_factor
+
+    return (cfg.n_ngb * cfg.box**cfg.dim / (volume_factor(cfg.dim) * n)) ** (1.0 / cfg.dim)
+
+
+def advance(sim: Simulation, carry: Carry, t_target: float, *, steps_per_chunk: int | None = None):
+    """Run to ``t_target`` on the host; redo chunks after neighbour trouble; raise on failure.
+
+    Returns ``(sim, carry)``: ``sim`` may be a re-sized simulation.
+    """
+    cfg = sim.cfg
+    if steps_per_chunk is None:
+        remaining = t_target - float(carry.state.time)
+        steps_per_chunk = max(1, min(2000, math.ceil(remaining / cfg.dt_max * (1 + 1e-9))))
+    params = cfg.params(carry.state.time.dtype)
+    target = jnp.asarray(t_target, carry.state.time.dtype)
+    while float(carry.state.time) < t_target:
+        out = sim.chunk_fn(steps_per_chunk)(carry, params, target)
+        if bool(neighbour_trouble(out.nbrs)):
+            sim = sim.grown(out.nbrs, out.state)
+            carry = carry._replace(nbrs=sim.fresh_neighbours(carry.state))
+            continue
+        errors.raise_if_failed(out.status)
+        carry = out
+    return sim, carry
+
+
+__all__ = ["Carry", "Simulation", "setup", "advance", "refresh_eos", "initial_rates", "np"]

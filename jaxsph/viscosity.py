@@ -1,0 +1,38 @@
+"""Artificial viscosity in the Gadget-2 signal-velocity form (paper Eq. 10; sheet §4).
+
+    w_ij = v_ij . r_ij / |r_ij|  if approaching, else 0
+    v_sig = c_i + c_j - 3 w_ij
+    Pi_ij = -(alpha / 2) v_sig w_ij / rho_bar_ij          (>= 0)
+    a_i   = -sum_j m_j Pi_ij grad_i W_bar_ij
+    du_i  = 1/2 sum_j m_j Pi_ij v_ij . grad_i W_bar_ij    (>= 0)
+
+No Balsara switch and no limiter (sheet open point 1).
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+
+
+def approach_speed(vdotr, r):
+    """w_ij <= 0: radial relative speed of approaching pairs, 0 for receding ones."""
+    w = jnp.where(r > 0, vdotr / jnp.where(r > 0, r, 1.0), 0.0)
+    return jnp.minimum(w, 0.0)
+
+
+def signal_velocity(c_i, c_j, w):
+    """v_ij^sig = c_i + c_j - 3 w_ij (Gadget-2, Springel 2005)."""
+    return c_i + c_j - 3.0 * w
+
+
+def viscous_pi(alpha, vsig, w, rho_i, rho_j):
+    """Pi_ij = -(alpha/2) v_sig w / rho_bar (paper Eq. 10)."""
+    return -0.5 * alpha * vsig * w / (0.5 * (rho_i + rho_j))
+
+
+def viscous_terms(pi, mj, fbar, dxs, vdotr):
+    """(acceleration components, du/dt) of the viscous pair terms."""
+    coef = mj * pi * fbar
+    acc = [-jnp.sum(coef * d, axis=1) for d in dxs]
+    dudt = 0.5 * jnp.sum(coef * vdotr, axis=1)
+    return acc, dudt

@@ -1,0 +1,79 @@
+"""Density summation, h solve, grad-h factor and Dehnen-Aly correction (sheet §2, §3)."""
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxsph import density, kernel
+from jaxsph.config import Config
+from jaxsph.neighbours import pair_separations
+
+from ._systems import setup_system
+
+
+def _brute_force_density(pos, h, m, dim):
+    d = pos[:, None, :] - pos[None, :, :]
+    d -= np.round(d)  # unit box minimum image
+    r = np.sqrt((d**2).sum(-1))
+    return (m[None, :] * np.asarray(kernel.w(r, h[:, None], dim))).sum(1)
+
+
+@pytest.mark.parametrize("dim,n_side,n_ngb", [(2, 30, 40), (3, 10, 50)])
+def test_h_solve_residual_and_density_against_all_pairs(dim, n_side, n_ngb):
+    cfg = Config(dim=dim, n_ngb=n_ngb, bias_correction=False)
+    _, carry = setup_system(cfg, n_side, T=1.3, jitter=0.3)
+    s = carry.state
+    m = np.asarray(s.mass)
+    # fixed-kernel-mass condition V_d h^d rho = N_ngb m to 1e-6 relative (the h_tol)
+    resid = kernel.volume_factor(dim) * s.h**dim * s.rho / (n_ngb * m) - 1
+    assert float(jnp.max(jnp.abs(resid))) < 1e-6
+    # the neighbour machinery loses no pair: O(N^2) sum at the same h agrees to roundoff
+    bf = _brute_force_density(np.asarray(s.pos), np.asarray(s.h), m, dim)
+    np.testing.assert_allclose(np.asarray(s.rho), bf, rtol=1e-12)
+
+
+@pytest.mark.parametrize("dim,n_side,n_ngb", [(2, 30, 40), (3, 10, 50)])
+def test_perfect_lattice_density(dim, n_side, n_ngb):
+    cfg = Config(dim=dim, n_ngb=n_ngb, bias_correction=False)
+    _, carry = setup_system(cfg, n_side, T=1.3, jitter=0.0)
+    rho = carry.state.rho
+    # all sites are equivalent: uniform to roundoff; the summation bias of C4 at these small
+    # neighbour numbers (Dehnen & Aly 2012) is positive and a few per cent: < 1% (2D), < 3% (3D)
+    assert float(jnp.std(rho)) < 1e-12
+    bias = float(jnp.mean(rho)) / 0.5 - 1
+    assert 0 < bias < (1e-2 if dim == 2 else 3e-2)
+    if dim == 3:  # the Dehnen-Aly correction removes part of the bias
+        _, corr = setup_system(cfg.replace(bias_correction=True), n_side, T=1.3, jitter=0.0)
+        assert abs(float(jnp.mean(corr.state.rho)) / 0.5 - 1) < bias
+
+
+def test_drho_dh_matches_finite_difference():
+    cfg = Config(dim=2, n_ngb=40)
+    sim, carry = setup_system(cfg, 20, T=1.3)
+    s, nb = carry.state, carry.nbrs
+    _, r2 = pair_separations(s.pos, nb.idx, 1.0)
+    rho, drho = density.summation(r2, nb.mask, s.mass, nb.idx, s.h, 2)
+    eps = 1e-6 * s.h
+    rp, _ = density.summation(r2, nb.mask, s.mass, nb.idx, s.h + eps, 2)
+    rm, _ = density.summation(r2, nb.mask, s.mass, nb.idx, s.h - eps, 2)
+    # pairs never cross the support at h +- eps here (the list reaches 1.1 h), so FD is clean
+    np.testing.assert_allclose(drho, (rp - rm) / (2 * eps), rtol=1e-6)
+    f = density.grad_h_factor(rho, drho, s.h, 2)
+    np.testing.assert_allclose(f, 1 / (1 + s.h * drho / (2 * rho)), rtol=1e-14)
+
+
+def test_bias_correction_3d():
+    # sheet §2: eps(250) = 3.158e-3; correction = eps m W(0, h); at N_ngb = 250 it is 2.6e-4 rho
+    assert abs(float(density.bias_epsilon(250.0)) - 3.158e-3) < 1e-6
+    cfg_on = Config(dim=3, n_ngb=50)
+    cfg_off = cfg_on.replace(bias_correction=False)
+    _, c_on = setup_system(cfg_on, 10, T=1.3, jitter=0.05)
+    _, c_off = setup_system(cfg_off, 10, T=1.3, jitter=0.05)
+    s = c_on.state
+    # at the same target kernel mass, the corrected density is solved at a larger h; check the
+    # corrected value directly at the converged h:
+    _, r2 = pair_separations(s.pos, c_on.nbrs.idx, 1.0)
+    raw, _ = density.summation(r2, c_on.nbrs.mask, s.mass, c_on.nbrs.idx, s.h, 3)
+    expect = raw - density.bias_epsilon(50.0) * s.mass * kernel.w_self(s.h, 3)
+    np.testing.assert_allclose(s.rho, expect, rtol=1e-12)
+    assert float(jnp.mean(c_on.state.h)) > float(jnp.mean(c_off.state.h))
