@@ -46,14 +46,12 @@ def summation(r2, mask, mass, idx, h, dim):
     return rho, drho
 
 
-def _corrected(rho, drho, mass, h, dim, n_ngb, correct, dh_consistent):
+def _corrected(rho, drho, mass, h, dim, n_ngb, correct):
+    """Corrected rho and its exact h-derivative (the self term adds d eps m W(0) / h)."""
     if not correct:
-        return rho, drho
+        return rho, drho, drho
     self_term = bias_epsilon(n_ngb) * mass * kernel.w_self(h, dim)
-    rho = rho - self_term
-    if dh_consistent:
-        drho = drho + dim * self_term / h
-    return rho, drho
+    return rho - self_term, drho + dim * self_term / h, drho
 
 
 def grad_h_factor(rho, drho, h, dim):
@@ -83,14 +81,16 @@ def solve_h(pos, mass, h0, idx, mask, box, n_ngb, cfg, h_cap, iters, extra_iters
     correct = cfg.use_bias_correction
 
     def evaluate(h):
+        """(rho, exact d rho/dh for Newton, d rho/dh for f: Gadget-4 leaves the self term out)."""
         rho, drho = summation(r2, mask, mass, idx, h, dim)
-        return _corrected(rho, drho, mass, h, dim, n_ngb, correct, cfg.bias_dh_consistent)
+        rho, exact, raw = _corrected(rho, drho, mass, h, dim, n_ngb, correct)
+        return rho, exact, (exact if cfg.bias_dh_consistent else raw)
 
     def residual(h, rho):
         return h**dim * rho / target - 1.0
 
     def newton(_, h):
-        rho, drho = evaluate(h)
+        rho, drho, _ = evaluate(h)
         g = jnp.log(h**dim * rho / target)
         slope = dim + h * drho / rho
         slope = jnp.where(slope > 0.1 * dim, slope, dim)
@@ -98,10 +98,10 @@ def solve_h(pos, mass, h0, idx, mask, box, n_ngb, cfg, h_cap, iters, extra_iters
         return jnp.minimum(h * jnp.exp(step), h_cap)
 
     h = jax.lax.fori_loop(0, iters, newton, h0)
-    rho, _ = evaluate(h)
+    rho, _, _ = evaluate(h)
     bad = jnp.any(jnp.abs(residual(h, rho)) > h_tolerance(cfg, pos.dtype))
     h = jax.lax.cond(bad, lambda x: jax.lax.fori_loop(0, extra_iters, newton, x), lambda x: x, h)
-    rho, drho = evaluate(h)
+    rho, _, drho = evaluate(h)
     f = grad_h_factor(rho, drho, h, dim)
     return DensityResult(h=h, rho=rho, f=f, residual=jnp.abs(residual(h, rho)))
 

@@ -18,12 +18,14 @@ from .neighbours import pair_separations, safe_norm
 
 
 class Rates(NamedTuple):
-    """Time derivatives: acc [N, d], dudt [N] (hydro + viscous), dudt_cond [N], vsig [N]."""
+    """Time derivatives: acc [N, d], dudt [N] (hydro + viscous), dudt_cond [N], vsig [N],
+    drho_dt [N] = f_i sum_j m_j v_ij . grad_i W_ij(h_i)."""
 
     acc: jnp.ndarray
     dudt: jnp.ndarray
     dudt_cond: jnp.ndarray
     vsig: jnp.ndarray
+    drho_dt: jnp.ndarray
 
 
 class PairGeometry(NamedTuple):
@@ -80,7 +82,7 @@ def hydro_pass(
     geo = pair_geometry(pos, mass, h, idx, mask, box)
     vdotr = sum((vel[:, k][:, None] - vel[:, k][idx]) * geo.dxs[k] for k in range(pos.shape[1]))
     A = hydro.pressure_factor(f, P, rho)
-    acc, dudt = hydro.pressure_terms(A, A[idx], geo.mj, geo.F_i, geo.F_j, geo.dxs, vdotr)
+    acc, dudt, flux = hydro.pressure_terms(A, A[idx], geo.mj, geo.F_i, geo.F_j, geo.dxs, vdotr)
 
     w = viscosity.approach_speed(vdotr, geo.r)
     vsig_ij = viscosity.signal_velocity(c[:, None], c[idx], w)
@@ -97,4 +99,4 @@ def hydro_pass(
         dudt_cond = conduction_pass(geo, T, rho, idx, params.kappa)
     else:
         dudt_cond = jnp.zeros_like(dudt)
-    return Rates(jnp.stack(acc, axis=1), dudt, dudt_cond, vsig)
+    return Rates(jnp.stack(acc, axis=1), dudt, dudt_cond, vsig, f * flux)

@@ -17,8 +17,11 @@ def pressure_factor(f, P, rho):
 
 
 def pressure_terms(A_i, A_j, mj, F_i, F_j, dxs, vdotr):
-    """(acceleration components, du/dt) of the reversible pressure pair terms."""
+    """(acceleration components, du/dt, sum_j m_j v_ij . grad_i W_ij(h_i)) of the pressure terms.
+
+    The last sum times f_i is the grad-h continuity rate d rho_i / dt.
+    """
     coef = mj * (A_i[:, None] * F_i + A_j * F_j)
     acc = [-jnp.sum(coef * d, axis=1) for d in dxs]
-    dudt = A_i * jnp.sum(mj * F_i * vdotr, axis=1)
-    return acc, dudt
+    flux = jnp.sum(mj * F_i * vdotr, axis=1)
+    return acc, A_i * flux, flux

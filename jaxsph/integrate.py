@@ -14,6 +14,7 @@ and a :class:`~jaxsph.errors.Status` naming the failure.
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import NamedTuple
 
@@ -189,6 +190,7 @@ def make_dynamic_step(cfg: Config, builder: NeighbourBuilder):
             dudt=rates.dudt,
             dudt_cond=rates.dudt_cond,
             vsig=rates.vsig,
+            drho_dt=rates.drho_dt,
             time=s.time + dt,
             step=s.step + 1,
         )
@@ -266,37 +268,55 @@ class Simulation:
         return self.builder.allocate(state.pos, state.h)
 
 
-def _fit_neighbours(cfg, pos, h, spec):
-    """Allocate a neighbour list that does not overflow at ``pos``, ``h``."""
+def _sized_spec(cfg: Config, h_reach, k_max: int, base: NeighbourSpec | None = None):
+    """A spec whose jax-md cutoff covers smoothing lengths up to ``h_reach`` (1 + margin)."""
+    spec = base or initial_spec(h_reach, cfg.box, cfg)
+    r_list = float(jnp.max(h_reach)) * (1.0 + spec.margin) * 1.15
+    return spec.grown(r_list=max(r_list, spec.r_list), k_max=k_max)
+
+
+def _fit_neighbours(cfg: Config, pos, h, spec: NeighbourSpec, big=None):
+    """A neighbour list at ``pos`` with h_ref = ``h`` that does not overflow.
+
+    Reuses the jax-md list ``big`` when it still reaches far enough (only re-compacts).
+    """
     for _ in range(20):
         builder = NeighbourBuilder(spec, pos.shape[0], cfg.dim)
-        nbrs = builder.allocate(pos, h)
-        count = int(nbrs.max_count)
-        k_fit = math.ceil(count * cfg.capacity_multiplier) + 4
+        if big is not None and float(jnp.max(h)) * (1 + spec.margin) <= spec.r_list:
+            nbrs = builder.compact(big, pos, h)
+        else:
+            nbrs = builder.allocate(pos, h)
+        k_fit = math.ceil(int(nbrs.max_count) * cfg.capacity_multiplier) + 4
         if not bool(nbrs.overflow) and not bool(nbrs.cutoff_short):
-            if k_fit <= spec.k_max:
+            if k_fit == spec.k_max:
                 return spec, nbrs
+            if k_fit < spec.k_max:  # re-pack into the tighter width, same jax-md list
+                spec, big = spec.grown(k_max=k_fit), nbrs.big
+                continue
+        big = None if bool(nbrs.big.did_buffer_overflow) or bool(nbrs.cutoff_short) else nbrs.big
         spec = spec.grown(k_max=max(k_fit, spec.k_max))
         if bool(nbrs.cutoff_short):
-            spec = spec.grown(r_list=float(jnp.max(h)) * (1 + spec.margin) * 1.15)
+            spec = _sized_spec(cfg, h, spec.k_max, spec)
         if bool(nbrs.big.did_buffer_overflow):
             spec = spec.grown(extra_capacity=max(16, 2 * spec.extra_capacity))
     raise RuntimeError("could not size the neighbour list")
 
 
 def initial_density(cfg: Config, pos, mass, params: Params):
-    """Converged h, rho, f for particles at ``pos`` (host loop; re-sizes the list as h moves).
+    """Converged h, rho, f for particles at ``pos``; returns (spec, nbrs, DensityResult).
 
-    Returns (spec, nbrs, DensityResult).
+    One jax-md allocation reaching 1.4 x the nominal h serves the whole solve; the compact
+    list is then re-packed at the converged h (rebuilt only if h moved further).
     """
     n, dim = pos.shape
     rho_bar = float(jnp.sum(mass)) / cfg.box**dim
-    h = jnp.full((n,), nominal_h(rho_bar, float(jnp.mean(mass)), cfg.n_ngb, dim), pos.dtype)
+    h0 = jnp.full((n,), nominal_h(rho_bar, float(jnp.mean(mass)), cfg.n_ngb, dim), pos.dtype)
+    tol = h_tolerance(cfg, pos.dtype)
     solve = jax.jit(
-        lambda p, m, h0, idx, mask, cap: solve_h(
+        lambda p, m, hh, idx, mask, cap: solve_h(
             p,
             m,
-            h0,
+            hh,
             idx,
             mask,
             cfg.box,
@@ -307,21 +327,18 @@ def initial_density(cfg: Config, pos, mass, params: Params):
             cfg.h_extra_iters,
         )
     )
-    spec = initial_spec(h, cfg.box, cfg)
-    for _ in range(30):
-        spec, nbrs = _fit_neighbours(
-            cfg, pos, h, spec.grown(r_list=float(jnp.max(h)) * (1 + spec.margin) * 1.15)
-        )
+    reach = 1.4 * h0
+    spec = _sized_spec(cfg, reach, 8)
+    big = None
+    for _ in range(10):
+        spec, nbrs = _fit_neighbours(cfg, pos, reach, spec, big)
         cap = nbrs.h_ref * (1.0 + spec.margin)
-        dens = solve(pos, mass, h, nbrs.idx, nbrs.mask, cap)
-        hit = bool(jnp.any(dens.h >= cap * (1 - 1e-12)))
-        h = dens.h
-        if not hit and float(jnp.max(dens.residual)) <= h_tolerance(cfg, pos.dtype):
+        dens = solve(pos, mass, h0, nbrs.idx, nbrs.mask, cap)
+        if not bool(jnp.any(dens.h >= cap)) and float(jnp.max(dens.residual)) <= tol:
             break
-    # rebuild at the converged h so the margin is fresh
-    spec, nbrs = _fit_neighbours(
-        cfg, pos, h, spec.grown(r_list=float(jnp.max(h)) * (1 + spec.margin) * 1.15)
-    )
+        reach, big = 1.5 * reach, None
+        spec = _sized_spec(cfg, reach, spec.k_max, spec)
+    spec, nbrs = _fit_neighbours(cfg, pos, dens.h, spec, nbrs.big)
     return spec, nbrs, dens
 
 
@@ -376,17 +393,19 @@ def setup(cfg: Config, pos, mass, *, vel=None, u=None, T=None, ids=None, dtype=N
         dudt=zeros,
         dudt_cond=zeros,
         vsig=zeros,
+        drho_dt=zeros,
         ids=ids,
         time=jnp.zeros((), dtype),
         step=jnp.zeros((), jnp.int32),
         dt=jnp.asarray(cfg.dt_max, dtype),
     )
-    state = refresh_eos(state, params)
+    state = jax.jit(refresh_eos)(state, params)
     state = initial_rates(cfg, state, nbrs, params)
     sim = Simulation(cfg, spec, n)
     return sim, Carry(state, nbrs, errors.Status.healthy(dtype))
 
 
+@functools.partial(jax.jit, static_argnames="cfg")
 def initial_rates(cfg: Config, state: State, nbrs: Neighbours, params: Params) -> State:
     """Rates and Δt of the initial state (the leapfrog needs a^0 and (du/dt)^0)."""
     if cfg.fixed_particles:
@@ -413,7 +432,9 @@ def initial_rates(cfg: Config, state: State, nbrs: Neighbours, params: Params) -
             use_viscosity=cfg.use_viscosity,
             use_conduction=cfg.use_conduction,
         )
-        state = state._replace(acc=r.acc, dudt=r.dudt, dudt_cond=r.dudt_cond, vsig=r.vsig)
+        state = state._replace(
+            acc=r.acc, dudt=r.dudt, dudt_cond=r.dudt_cond, vsig=r.vsig, drho_dt=r.drho_dt
+        )
     dt_i = timestep.particle_timesteps(
         state, params, dynamic=not cfg.fixed_particles, conduction=cfg.use_conduction
     )

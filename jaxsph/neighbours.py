@@ -16,6 +16,7 @@ Padding entries point to the particle itself and carry ``mask = False``.
 from __future__ import annotations
 
 import dataclasses
+import functools
 from typing import NamedTuple
 
 import jax
@@ -125,6 +126,11 @@ def _compact(big_idx, pos, h, spec: NeighbourSpec):
     return idx, mask, jnp.max(count)
 
 
+@functools.partial(jax.jit, static_argnames="spec")
+def _compact_jit(big_idx, pos, h, spec):
+    return _compact(big_idx, pos, h, spec)
+
+
 class NeighbourBuilder:
     """Holds the static jax-md function for one :class:`NeighbourSpec`."""
 
@@ -135,7 +141,11 @@ class NeighbourBuilder:
     def allocate(self, pos, h) -> Neighbours:
         """Build on the host (outside jit), sizing the jax-md list for ``pos``."""
         big = self.fn.allocate(pos, extra_capacity=self.spec.extra_capacity)
-        idx, mask, count = jax.jit(lambda b, p, hh: _compact(b, p, hh, self.spec))(big.idx, pos, h)
+        return self.compact(big, pos, h)
+
+    def compact(self, big: partition.NeighborList, pos, h) -> Neighbours:
+        """Neighbours from an existing jax-md list ``big`` built at ``pos`` (host side)."""
+        idx, mask, count = _compact_jit(big.idx, pos, h, self.spec)
         zero = jnp.zeros((), jnp.int32)
         return Neighbours(
             idx=idx,
@@ -168,7 +178,9 @@ class NeighbourBuilder:
         )
 
     def update(self, nbrs: Neighbours, pos, h) -> Neighbours:
-        """Rebuild if any particle moved > skin/2 or any h grew by > margin/2 (jit-safe)."""
+        """Rebuild if any particle moved > skin/2 or any h grew by > margin/2 (jit-safe).
+
+        ``h`` is the predicted smoothing length of this step."""
         spec = self.spec
         d = minimum_image(pos - nbrs.ref_pos, spec.box)
         moved = jnp.max(jnp.sum(d * d, axis=1)) > (0.5 * spec.skin) ** 2

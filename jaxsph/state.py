@@ -18,7 +18,7 @@ class State(NamedTuple):
     - ``h`` [N] support radius, ``rho`` [N] corrected density, ``f`` [N] grad-h factor.
     - ``T``, ``P``, ``c`` [N]: temperature, pressure, sound speed (van der Waals).
     - ``acc`` [N, d], ``dudt`` [N] (hydro + viscous), ``dudt_cond`` [N] (Eq. 9),
-      ``vsig`` [N] maximum signal velocity.
+      ``vsig`` [N] maximum signal velocity, ``drho_dt`` [N] (predicts the next h).
     - ``ids`` [N] stable particle ids; ``time``, ``step``, ``dt`` (the next step's Δt) scalars.
     """
 
@@ -36,6 +36,7 @@ class State(NamedTuple):
     dudt: jnp.ndarray
     dudt_cond: jnp.ndarray
     vsig: jnp.ndarray
+    drho_dt: jnp.ndarray
     ids: jnp.ndarray
     time: jnp.ndarray
     step: jnp.ndarray

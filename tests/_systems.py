@@ -11,8 +11,9 @@ def jittered(n_side, dim, jitter=0.15, seed=1):
     return lattice(n_side, dim, jitter=jitter, seed=seed)
 
 
-def setup_system(cfg: Config, n_side: int, *, rho0=0.5, T=None, u=None, vel_amp=0.0, seed=1,
-                 jitter=0.15):
+def setup_system(
+    cfg: Config, n_side: int, *, rho0=0.5, T=None, u=None, vel_amp=0.0, seed=1, jitter=0.15
+):
     pos = jittered(n_side, cfg.dim, jitter, seed)
     n = len(pos)
     vel = None

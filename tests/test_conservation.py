@@ -20,9 +20,23 @@ def _rates(cfg, carry, vel_amp, seed=3):
     P = eos.pressure(s.rho, T, cfg.a, cfg.b, cfg.k_B)
     c = eos.sound_speed(s.rho, T, cfg.a, cfg.b, cfg.k_B)
     vel = jnp.asarray(rng.normal(0, vel_amp, s.vel.shape))
-    r = forces.hydro_pass(s.pos, vel, s.mass, s.h, s.rho, s.f, T, P, c, carry.nbrs.idx,
-                          carry.nbrs.mask, cfg.box, cfg.params(),
-                          use_viscosity=True, use_conduction=True)
+    r = forces.hydro_pass(
+        s.pos,
+        vel,
+        s.mass,
+        s.h,
+        s.rho,
+        s.f,
+        T,
+        P,
+        c,
+        carry.nbrs.idx,
+        carry.nbrs.mask,
+        cfg.box,
+        cfg.params(),
+        use_viscosity=True,
+        use_conduction=True,
+    )
     return s, vel, r
 
 
@@ -48,9 +62,23 @@ def test_viscous_heating_is_non_negative_for_every_particle():
     params = cfg.params()
 
     def dudt(vel, visc):
-        return forces.hydro_pass(s.pos, vel, s.mass, s.h, s.rho, s.f, s.T, s.P, s.c,
-                                 carry.nbrs.idx, carry.nbrs.mask, cfg.box, params,
-                                 use_viscosity=visc, use_conduction=False).dudt
+        return forces.hydro_pass(
+            s.pos,
+            vel,
+            s.mass,
+            s.h,
+            s.rho,
+            s.f,
+            s.T,
+            s.P,
+            s.c,
+            carry.nbrs.idx,
+            carry.nbrs.mask,
+            cfg.box,
+            params,
+            use_viscosity=visc,
+            use_conduction=False,
+        ).dudt
 
     vel = jnp.asarray(np.random.default_rng(5).normal(0, 0.5, s.vel.shape))
     heating = dudt(vel, True) - dudt(vel, False)

@@ -17,8 +17,13 @@ SURFACE = {1: 2.0, 2: 2.0 * math.pi, 3: 4.0 * math.pi}
 @pytest.mark.parametrize("h", [0.3, 1.0, 2.5])
 def test_normalisation(dim, h):
     # Radial quadrature of a smooth polynomial: quad reaches ~1e-14, so 1e-10 is a real check.
-    val, _ = quad(lambda r: float(kernel.w(r, h, dim)) * SURFACE[dim] * r ** (dim - 1), 0, h,
-                  epsabs=1e-14, epsrel=1e-14)
+    val, _ = quad(
+        lambda r: float(kernel.w(r, h, dim)) * SURFACE[dim] * r ** (dim - 1),
+        0,
+        h,
+        epsabs=1e-14,
+        epsrel=1e-14,
+    )
     assert abs(val - 1.0) < 1e-10
 
 
