@@ -23,7 +23,7 @@ def test_adiabatic_sound_speed_against_finite_difference_along_adiabat():
     # Adiabat for c_v = k: T (1 - b rho) / rho = const (sheet §6).
     for rho0, T0 in [(0.5, 0.8), (1.5, 1.0), (0.05, 0.8), (0.5, 1.1)]:
         C = T0 * (1 - B * rho0) / rho0
-        Ps = lambda r: eos.pressure(r, C * r / (1 - B * r), A, B, K)
+        Ps = lambda r, C=C: eos.pressure(r, C * r / (1 - B * r), A, B, K)
         eps = 1e-5
         fd = (Ps(rho0 + eps) - Ps(rho0 - eps)) / (2 * eps)
         # central FD with eps = 1e-5: truncation eps^2 P'''/6 <~ 1e-8 relative to c_s^2
