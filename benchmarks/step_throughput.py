@@ -61,7 +61,9 @@ def main(argv=None):
     print(f"device            {dev.platform} ({dev.device_kind}), dtype {args.dtype}")
     print(f"particles         {n}, n_ngb {args.n_ngb:g}, list width k_max {sim.spec.k_max}")
     print(f"listed pairs      {pairs:.0f} ({pairs / n:.1f} per particle)")
-    print(f"setup             {t_setup:.2f} s; compile + first {args.steps} steps {t_compile:.2f} s")
+    print(
+        f"setup             {t_setup:.2f} s; compile + first {args.steps} steps {t_compile:.2f} s"
+    )
     print(f"step              {step_s * 1e3:.2f} ms ({steps} steps timed)")
     print(f"particle-steps/s  {n / step_s:,.0f}")
     print(f"pair evals/s      {pairs * passes / step_s:,.0f} over {passes} passes per step")
