@@ -1,22 +1,31 @@
 """Glass-like initial conditions in a periodic box (paper Sec. III), with an on-disk cache.
 
-Uniform random positions are relaxed with an artificial repulsive force until the SPH density is
-nearly uniform. The force is the SPH momentum equation at constant pressure and a fixed, uniform
-support radius ``h0`` (fixed-kernel-mass condition at the mean density, physics sheet §3):
+Uniform random positions are relaxed "with an artificial repulsive force until nearly
+equilibrated". All particles share one support radius ``h0`` from the fixed-kernel-mass condition
+at the mean density, ``volume_factor(dim) h0^dim n / box^dim = n_ngb`` (physics sheet §3). In units
+where the nominal density is 1 (``m = box^dim / n``) the acceleration is the SPH momentum equation
 
-    a_i = -C sum_j m (1/rho_i^2 + 1/rho_j^2) grad_i W(r_ij, h0),
+    a_i = -sum_j m (A_i + A_j) grad_i W(r_ij, h0),    A_i = p0 / rho_i^2 + (rho_i - mean(rho)),
 
-the exact gradient flow of ``E = -C sum_i m / rho_i``, which pushes towards uniform density. It is
-integrated as velocity-damped dynamics in jit-compiled chunks (``lax.scan``) over a jax-md dense
-neighbour list; the chunk is redone after a reallocation when the list overflows.
+the exact gradient flow of ``E = m sum_i [-p0 / rho_i + (rho_i - mean(rho))^2 / 2]``:
+
+- the constant-pressure term ``p0`` is the repulsion that spreads the random start into a
+  particle-like, well separated distribution (alone it settles at sigma_rho/rho ~ 3e-3);
+- the density-variance term drives sigma_rho down directly (alone it collapses close pairs, which
+  then act as one heavier particle, since grad W = 0 at r = 0).
+
+``p0`` is annealed from 1 to ``p_min`` (halving every ``p_half`` steps). The dynamics are velocity
+damped and run in jit-compiled ``lax.scan`` chunks over a jax-md dense neighbour list, redoing a
+chunk after reallocating when the list overflows.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 import hashlib
 import json
 import os
-import tempfile
 import warnings
 from pathlib import Path
 from typing import NamedTuple
@@ -26,16 +35,18 @@ import jax.numpy as jnp
 import numpy as np
 from jax import lax
 from jax_md import partition, space
+from scipy.spatial import cKDTree
 
 from jaxsph import kernel
+from jaxsph.io.atomic import atomic_path
+from jaxsph.neighbours import minimum_image
 
-#: Bumped whenever the relaxation changes its output; part of the cache key.
+#: Changes whenever the relaxation changes its output; part of the cache key.
 ALGORITHM_VERSION = "glass-v1"
-BETA = float(os.environ.get("GLASS_BETA", "0"))
 
 
 class RelaxState(NamedTuple):
-    """Positions and velocities of the relaxation dynamics."""
+    """Positions and velocities of the relaxation dynamics (a pytree)."""
 
     pos: jax.Array
     vel: jax.Array
@@ -46,74 +57,108 @@ def support_radius(dim: int, n: int, n_ngb: float, box: float = 1.0) -> float:
     return box * (n_ngb / (kernel.volume_factor(dim) * n)) ** (1.0 / dim)
 
 
-def _pair_vectors(pos, idx, box):
-    """Minimum-image components dx_k = x_i - x_j [n, K] for each dimension, and a neighbour mask.
-
-    Gathers each coordinate separately (faster on CPU than gathering [n, K, dim]).
-    """
-    n = pos.shape[0]
-    mask = idx < n
-    safe = jnp.where(mask, idx, 0)
-    comps = []
-    for k in range(pos.shape[1]):
-        x = pos[:, k]
-        d = x[:, None] - x[safe]
-        comps.append(d - box * jnp.round(d / box))
-    return comps, mask
-
-
-def _pair_distance(comps):
-    """Pair distance from the components returned by ``_pair_vectors``."""
-    return jnp.sqrt(sum(d * d for d in comps))
-
-
-def _density(r, mask, mass, h, dim):
-    """Summation density at fixed h, including the self term; ``h`` broadcasts against [n, 1]."""
-    wij = jnp.where(mask, kernel.w(r, h, dim), 0.0)
-    return mass * (jnp.sum(wij, axis=1) + kernel.w_self(jnp.squeeze(h), dim))
-
-
-def _acceleration(pos, idx, box, mass, h0, dim, beta=0.0):
-    """Constant-pressure SPH repulsion a_i (with C = 1) and the fixed-h0 density rho_i."""
-    comps, mask = _pair_vectors(pos, idx, box)
-    r = _pair_distance(comps)
-    rho = _density(r, mask, mass, h0, dim)
-    inv2 = 1.0 / rho**2 + beta * (rho / jnp.mean(rho) - 1.0)
-    safe = jnp.where(mask, idx, 0)
-    coef = jnp.where(mask, mass * (inv2[:, None] + inv2[safe]) * kernel.f_grad(r, h0, dim), 0.0)
-    acc = jnp.stack([-jnp.sum(coef * d, axis=1) for d in comps], axis=1)
-    return acc, rho
-
-
-def _make_chunk(neighbor_fn, shift_fn, box, mass, h0, dim, dt, damping, max_dx, n_steps):
-    """Jitted ``chunk(state, nbrs) -> (state, nbrs, noise)`` of ``n_steps`` damped steps.
-
-    Each step: v <- damping v + dt a, displacement dt v capped at ``max_dx`` per particle.
-    ``noise`` is sigma/mean of the fixed-h0 density at the start of the last step.
-    """
-
-    def step(carry, _):
-        state, nbrs = carry
-        nbrs = neighbor_fn.update(state.pos, nbrs)
-        acc, rho = _acceleration(state.pos, nbrs.idx, box, mass, h0, dim, BETA)
-        vel = damping * state.vel + dt * acc
-        dx = dt * vel
-        norm = jnp.sqrt(jnp.sum(dx * dx, axis=1, keepdims=True))
-        scale = jnp.minimum(1.0, max_dx / jnp.maximum(norm, 1e-300))
-        state = RelaxState(shift_fn(state.pos, dx * scale), vel * scale)
-        return (state, nbrs), jnp.std(rho) / jnp.mean(rho)
-
-    @jax.jit
-    def chunk(state, nbrs):
-        (state, nbrs), noise = lax.scan(step, (state, nbrs), None, length=n_steps)
-        return state, nbrs, noise[-1]
-
-    return chunk
+def _wrap(pos: np.ndarray, box: float) -> np.ndarray:
+    """Positions mapped into [0, box) (``np.mod`` alone can round up to ``box``)."""
+    pos = np.mod(pos, box)
+    return np.where(pos < box, pos, 0.0)
 
 
 def random_positions(dim: int, n: int, seed: int, box: float = 1.0) -> np.ndarray:
     """Uniform random start in [0, box)^dim from ``numpy.random.default_rng(seed)``."""
-    return np.random.default_rng(seed).uniform(0.0, box, size=(n, dim)) % box
+    return _wrap(np.random.default_rng(seed).uniform(0.0, box, size=(n, dim)), box)
+
+
+def _pairs(pos, idx, box):
+    """Minimum-image components x_i - x_j ([n, K] each), distances and the valid-pair mask.
+
+    Each coordinate is gathered on its own (much faster on CPU than gathering [n, K, dim]).
+    """
+    mask = idx < pos.shape[0]
+    safe = jnp.where(mask, idx, 0)
+    comps = [minimum_image(x[:, None] - x[safe], box) for x in pos.T]
+    return comps, jnp.sqrt(sum(d * d for d in comps)), mask, safe
+
+
+def _density(r, mask, mass, h, dim):
+    """Summation density with the self term; ``h`` is a scalar or an [n, 1] column."""
+    wij = jnp.where(mask, kernel.w(r, h, dim), 0.0)
+    return mass * (jnp.sum(wij, axis=1) + kernel.w_self(jnp.reshape(h, -1), dim))
+
+
+def _acceleration(pos, idx, box, mass, h0, dim, p0):
+    """Relaxation acceleration a_i (module docstring) and the fixed-h0 density rho_i."""
+    comps, r, mask, safe = _pairs(pos, idx, box)
+    rho = _density(r, mask, mass, h0, dim)
+    a = p0 / rho**2 + (rho - jnp.mean(rho))
+    coef = jnp.where(mask, mass * (a[:, None] + a[safe]) * kernel.f_grad(r, h0, dim), 0.0)
+    return jnp.stack([-jnp.sum(coef * d, axis=1) for d in comps], axis=1), rho
+
+
+def _neighbor_fn(box, cutoff, skin, dim):
+    """jax-md dense periodic neighbour list (cutoff + skin); 1D has no cell list, so O(n^2)."""
+    displacement_fn, _ = space.periodic(box)
+    return partition.neighbor_list(
+        displacement_fn,
+        box,
+        cutoff,
+        dr_threshold=skin,
+        format=partition.Dense,
+        disable_cell_list=dim == 1,
+    )
+
+
+@dataclasses.dataclass(frozen=True)
+class Dynamics:
+    """Static settings of the jitted relaxation (lengths in units of h0, time unit h0).
+
+    Hashable: it keys the cache of compiled functions.
+    """
+
+    dim: int
+    n: int
+    box: float
+    h0: float
+    dt: float = 0.4
+    damping: float = 0.95
+    skin: float = 0.25
+    max_dx: float = 0.05
+    chunk: int = 50
+
+
+@functools.lru_cache(maxsize=8)
+def _compiled(dyn: Dynamics):
+    """``(neighbor_fn, chunk_fn)`` for ``dyn``; memoised so repeated relaxations skip compiling.
+
+    ``chunk_fn(state, nbrs, p0[chunk]) -> (state, nbrs, noise)`` runs ``dyn.chunk`` damped steps:
+    v <- damping v + dt a; x <- x + dt v, each displacement capped at ``max_dx``. ``noise`` is
+    sigma/mean of the fixed-h0 density before the last step.
+    """
+    h0, box, dim = dyn.h0, dyn.box, dyn.dim
+    mass, dt, max_dx = box**dim / dyn.n, dyn.dt * h0, dyn.max_dx * h0
+    _, shift_fn = space.periodic(box)
+    neighbor_fn = _neighbor_fn(box, h0, dyn.skin * h0, dim)
+
+    def step(carry, p0):
+        state, nbrs = carry
+        nbrs = neighbor_fn.update(state.pos, nbrs)
+        acc, rho = _acceleration(state.pos, nbrs.idx, box, mass, h0, dim, p0)
+        vel = dyn.damping * state.vel + dt * acc
+        norm = dt * jnp.sqrt(jnp.sum(vel * vel, axis=1, keepdims=True))
+        vel = vel * jnp.minimum(1.0, max_dx / jnp.maximum(norm, 1e-300))
+        state = RelaxState(shift_fn(state.pos, dt * vel), vel)
+        return (state, nbrs), jnp.std(rho) / jnp.mean(rho)
+
+    @jax.jit
+    def chunk_fn(state, nbrs, p0):
+        (state, nbrs), noise = lax.scan(step, (state, nbrs), p0)
+        return state, nbrs, noise[-1]
+
+    return neighbor_fn, chunk_fn
+
+
+def _pressure_schedule(start: int, n_steps: int, p_min: float, p_half: float) -> np.ndarray:
+    """p0 for steps start .. start + n_steps - 1: max(p_min, 2^(-step / p_half))."""
+    return np.maximum(p_min, 0.5 ** (np.arange(start, start + n_steps) / p_half))
 
 
 def relax_glass(
@@ -122,84 +167,120 @@ def relax_glass(
     n_ngb: float,
     seed: int,
     box: float = 1.0,
-    steps: int = 3000,
+    steps: int = 1500,
     chunk: int = 50,
-    dt: float = 0.3,
-    damping: float = 0.9,
+    dt: float = 0.4,
+    damping: float = 0.95,
+    p_min: float | None = None,
+    p_half: float = 35.0,
     skin: float = 0.25,
-    tol: float = 0.02,
-    patience: int = 4,
-    verbose: bool = False,
+    tol: float = 0.01,
+    patience: int = 2,
+    log=None,
 ) -> np.ndarray:
-    """Relax uniform random positions into a glass (periodic box, any dim in 1, 2, 3).
+    """Relax uniform random positions into a glass in a periodic box (dim = 1, 2 or 3).
 
     **Arguments:**
     - `dim, n, n_ngb`: dimension, particle number, kernel neighbour number (fixes h0).
-    - `seed`: seed of the random start.
+    - `seed`: seed of the random start (``random_positions``).
     - `box`: box side; positions lie in [0, box)^dim.
     - `steps`: maximum number of damped steps.
-    - `chunk`: steps per jitted chunk (the noise is checked between chunks).
-    - `dt`: step size; the time unit is chosen so that dt ~ 0.3 is stable for all dim, n_ngb.
-    - `damping`: velocity kept per step (0 = overdamped gradient descent).
+    - `chunk`: steps per jitted chunk; noise and overflow are checked between chunks.
+    - `dt`: step in units of h0 (time unit h0, nominal density 1); 0.4 is stable in 1-3D.
+    - `damping`: fraction of the velocity kept per step (0: plain gradient descent).
+    - `p_min, p_half`: floor and halving time (steps) of the annealed pressure p0; the default
+      floor is 3e-3 in 2D/3D and 0.1 in 1D (where a lower floor can trap coincident pairs, and
+      the relaxed state is the regular lattice).
     - `skin`: neighbour-list skin in units of h0.
-    - `tol, patience`: stop once ``patience`` chunks in a row improve the best fixed-h0 noise by
-      less than the relative ``tol``.
+    - `tol, patience`: once p0 = p_min, stop when ``patience`` chunks in a row lower the best
+      fixed-h0 noise by less than the fraction ``tol``.
+    - `log`: optional callable ``log(step, p0, noise)`` called after every chunk.
 
-    **Returns:** float64 positions [n, dim] in [0, box)^dim: the lowest-noise state seen.
+    **Returns:** float64 positions [n, dim] in [0, box)^dim, the lowest-noise state seen.
     """
-    with jax.enable_x64(True):
-        return _relax(dim, n, n_ngb, seed, box, steps, chunk, dt, damping, skin, tol, patience,
-                      verbose)
-
-
-def _relax(dim, n, n_ngb, seed, box, steps, chunk, dt, damping, skin, tol, patience, verbose):
-    """Body of ``relax_glass`` (runs with x64 enabled)."""
     h0 = support_radius(dim, n, n_ngb, box)
-    if h0 >= 0.5 * box:
-        raise ValueError(f"h0 = {h0:.3g} >= box/2: use more particles or a smaller n_ngb")
-    mass = box**dim / n
-    displacement_fn, shift_fn = space.periodic(box)
-    neighbor_fn = partition.neighbor_list(
-        displacement_fn, box, h0, dr_threshold=skin * h0, format=partition.Dense
-    )
-    # Time unit: the summed pair stiffness sum_j m |grad^2 W| / rho^2 ~ sigma_d V_d / h0^2 does
-    # not depend on n_ngb, so t_unit = h0 makes dt dimensionless; max_dx guards the random start.
-    t_unit = h0
-    run_chunk = _make_chunk(
-        neighbor_fn, shift_fn, box, mass, h0, dim, dt * t_unit, damping, 0.05 * h0, chunk
-    )
-    pos0 = jnp.asarray(random_positions(dim, n, seed, box))
-    state = RelaxState(pos0, jnp.zeros_like(pos0))
+    if not h0 < 0.5 * box:
+        raise ValueError(f"h0 = {h0:.3g} is not below box/2: use more particles or fewer n_ngb")
+    p_min = (0.1 if dim == 1 else 3e-3) if p_min is None else p_min
+    dyn = Dynamics(dim, n, float(box), h0, dt, damping, skin, chunk=chunk)
+    with jax.enable_x64(True):
+        pos = jnp.asarray(random_positions(dim, n, seed, box))
+        return _relax(dyn, pos, steps, p_min, p_half, tol, patience, log)
+
+
+def _relax(dyn: Dynamics, pos, steps, p_min, p_half, tol, patience, log):
+    """Run chunks from ``pos`` until the stopping rule of ``relax_glass`` (x64 enabled)."""
+    neighbor_fn, chunk_fn = _compiled(dyn)
+    state = RelaxState(pos, jnp.zeros_like(pos))
     nbrs = neighbor_fn.allocate(state.pos)
-    best_pos, best_noise, stale, done = np.asarray(pos0), np.inf, 0, 0
+    best_pos, best, stale, done = np.asarray(pos), np.inf, 0, 0
     while done < steps and stale < patience:
-        new_state, new_nbrs, noise = run_chunk(state, nbrs)
+        p0 = _pressure_schedule(done, dyn.chunk, p_min, p_half)
+        new_state, new_nbrs, noise = chunk_fn(state, nbrs, jnp.asarray(p0))
         if new_nbrs.did_buffer_overflow:
             nbrs = neighbor_fn.allocate(state.pos)
             continue
-        state, nbrs, noise, done = new_state, new_nbrs, float(noise), done + chunk
-        stale = stale + 1 if noise > best_noise * (1.0 - tol) else 0
-        if noise < best_noise:
-            best_pos, best_noise = np.asarray(state.pos), noise
-        if verbose:
-            print(f"step {done:6d}  fixed-h noise {noise:.3e}")
-    return np.mod(best_pos, box)
+        state, nbrs, noise, done = new_state, new_nbrs, float(noise), done + dyn.chunk
+        if p0[0] <= p_min:
+            stale = stale + 1 if noise > best * (1.0 - tol) else 0
+        if noise < best:
+            best_pos, best = np.asarray(state.pos), noise
+        if log is not None:
+            log(done, float(p0[-1]), noise)
+    return _wrap(best_pos, dyn.box)
 
 
-def _solve_h(r, mask, mass, dim, n_ngb, h_guess, iters=30):
-    """Per-particle h with volume_factor h^dim rho(h) = n_ngb m (Newton from ``h_guess``)."""
+def _pair_list(pos, box, cutoff):
+    """Unordered periodic pairs i < j closer than ``cutoff`` (scipy cKDTree) and their distances."""
+    ij = cKDTree(pos, boxsize=box).query_pairs(cutoff, output_type="ndarray")
+    d = pos[ij[:, 0]] - pos[ij[:, 1]]
+    d -= box * np.round(d / box)
+    return ij[:, 0], ij[:, 1], np.sqrt(np.sum(d * d, axis=1))
+
+
+def _gather_sum(fn, i, j, r, h, dim):
+    """sum over neighbours k of fn(r_ik, h_i, dim), for every particle i (both pair orders)."""
+    n = h.shape[0]
+    return np.bincount(i, np.asarray(fn(r, h[i], dim)), minlength=n) + np.bincount(
+        j, np.asarray(fn(r, h[j], dim)), minlength=n
+    )
+
+
+def _pair_density(i, j, r, mass, h, dim):
+    """Summation density with per-particle h, self term included."""
+    return mass * (_gather_sum(kernel.w, i, j, r, h, dim) + np.asarray(kernel.w_self(h, dim)))
+
+
+def _solve_h(i, j, r, mass, dim, n_ngb, h, iters=50, rtol=1e-12):
+    """Per-particle h with volume_factor h^dim rho(h) = n_ngb m, by damped Newton from ``h``."""
     target = n_ngb * mass / kernel.volume_factor(dim)
-
-    def body(_, h):
-        hc = h[:, None]
-        rho = _density(r, mask, mass, hc, dim)
-        wh = jnp.where(mask, kernel.dw_dh(r, hc, dim), 0.0)
-        drho = mass * (jnp.sum(wh, axis=1) - dim * kernel.SIGMA[dim] / h ** (dim + 1))
+    for _ in range(iters):
+        rho = _pair_density(i, j, r, mass, h, dim)
+        drho = mass * (
+            _gather_sum(kernel.dw_dh, i, j, r, h, dim) - dim * kernel.SIGMA[dim] / h ** (dim + 1)
+        )
         f = h**dim * rho - target
-        df = dim * h ** (dim - 1) * rho + h**dim * drho
-        return jnp.clip(h - f / df, 0.7 * h, 1.3 * h)
+        if np.max(np.abs(f)) < rtol * target:
+            break
+        df = dim * h ** (dim - 1) * rho + h**dim * drho  # >= 0; 0 without neighbours in h
+        step = np.where(df > 0.0, f / np.where(df > 0.0, df, 1.0), -np.inf)
+        h = np.clip(h - step, 0.8 * h, 1.25 * h)
+    return h
 
-    return lax.fori_loop(0, iters, body, h_guess)
+
+def _sph_density(pos, box, n_ngb, dim, adaptive, reach):
+    """SPH density [n] at h = h0 or adaptive h; ``None`` if some h_i reaches ``reach`` h0."""
+    n = pos.shape[0]
+    h0 = support_radius(dim, n, n_ngb, box)
+    cutoff = min(reach * h0, 0.5 * box) if adaptive else h0
+    i, j, r = _pair_list(pos, box, cutoff)
+    mass = box**dim / n
+    h = np.full(n, h0)
+    if adaptive:
+        h = _solve_h(i, j, r, mass, dim, n_ngb, h)
+        if cutoff < 0.5 * box and np.max(h) >= cutoff:
+            return None
+    return _pair_density(i, j, r, mass, h, dim)
 
 
 def density_noise(
@@ -207,35 +288,21 @@ def density_noise(
 ) -> float:
     """Relative density noise sigma_rho / mean(rho) of the SPH summation density.
 
-    With ``adaptive`` (default, as in the simulation) each h_i solves the fixed-kernel-mass
-    condition (sheet §3); otherwise h = h0 for all particles. No Dehnen-Aly correction (it shifts
-    all densities by the same factor for a uniform h).
+    With ``adaptive`` (default, as in the simulation) every h_i solves the fixed-kernel-mass
+    condition volume_factor h_i^dim rho_i = n_ngb m (sheet §3); otherwise all h = h0. Equal
+    masses, no Dehnen-Aly correction (it only rescales the density at fixed h). Pairs come from
+    scipy's periodic cKDTree: this is a host-side diagnostic, not part of the jitted relaxation.
     """
+    pos = _wrap(np.asarray(pos, dtype=np.float64), box)
     with jax.enable_x64(True):
-        return _density_noise(np.asarray(pos, np.float64), box, n_ngb, dim, adaptive)
+        for reach in (1.5, 2.5, 4.0, np.inf):
+            rho = _sph_density(pos, box, n_ngb, dim, adaptive, reach)
+            if rho is not None:
+                return float(np.std(rho) / np.mean(rho))
+    raise AssertionError("unreachable: the last reach covers half the box")
 
 
-def _density_noise(pos, box, n_ngb, dim, adaptive):
-    """Body of ``density_noise`` (runs with x64 enabled)."""
-    n = pos.shape[0]
-    h0 = support_radius(dim, n, n_ngb, box)
-    mass = box**dim / n
-    cutoff = 1.5 * h0 if adaptive else h0
-    displacement_fn, _ = space.periodic(box)
-    nbrs = partition.neighbor_list(displacement_fn, box, min(cutoff, 0.5 * box),
-                                   format=partition.Dense).allocate(jnp.asarray(pos))
-    comps, mask = _pair_vectors(jnp.asarray(pos), nbrs.idx, box)
-    r = _pair_distance(comps)
-    h = jnp.full(n, h0)
-    if adaptive:
-        h = _solve_h(r, mask, mass, dim, n_ngb, h)
-        if float(jnp.max(h)) > cutoff:
-            raise ValueError("adaptive h exceeds the neighbour cutoff 1.5 h0: input is too clumpy")
-    rho = _density(r, mask, mass, h[:, None], dim)
-    return float(jnp.std(rho) / jnp.mean(rho))
-
-
-# --- on-disk cache ---------------------------------------------------------------------------
+# --- on-disk cache -----------------------------------------------------------------------------
 
 
 def default_cache_dir() -> Path:
@@ -246,14 +313,20 @@ def default_cache_dir() -> Path:
 
 def cache_key(dim: int, n: int, n_ngb: float, seed: int, box: float) -> dict:
     """Everything that determines a cached glass, including the algorithm version."""
-    return {"dim": int(dim), "n": int(n), "n_ngb": float(n_ngb), "seed": int(seed),
-            "box": float(box), "version": ALGORITHM_VERSION}
+    return {
+        "dim": int(dim),
+        "n": int(n),
+        "n_ngb": float(n_ngb),
+        "seed": int(seed),
+        "box": float(box),
+        "version": ALGORITHM_VERSION,
+    }
 
 
-def _cache_path(cache_dir: Path, key: dict) -> Path:
-    """File name: readable parameters plus a hash of the canonical key."""
+def cache_path(cache_dir: Path, key: dict) -> Path:
+    """Entry file: readable parameters plus a hash of the canonical key."""
     digest = hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()[:16]
-    return cache_dir / f"glass_{key['dim']}d_n{key['n']}_ngb{key['n_ngb']:g}_{digest}.npz"
+    return Path(cache_dir) / f"glass_{key['dim']}d_n{key['n']}_ngb{key['n_ngb']:g}_{digest}.npz"
 
 
 def _checksum(pos: np.ndarray) -> str:
@@ -261,59 +334,49 @@ def _checksum(pos: np.ndarray) -> str:
     return hashlib.sha256(np.ascontiguousarray(pos, dtype="<f8").tobytes()).hexdigest()
 
 
-def _write_atomic(path: Path, pos: np.ndarray, key: dict, noise: float) -> None:
-    """Write ``pos`` and its metadata to ``path`` via a temp file and ``os.replace``."""
+def _write_entry(path: Path, pos: np.ndarray, key: dict, noise: float) -> None:
+    """Write ``pos`` with its metadata (key, shape, sha256, noise) atomically."""
     meta = {"key": key, "shape": list(pos.shape), "sha256": _checksum(pos), "noise": noise}
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            np.savez(f, pos=pos, meta=np.array(json.dumps(meta, sort_keys=True)))
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_path(path) as tmp, open(tmp, "wb") as f:
+        np.savez(f, pos=pos, meta=np.array(json.dumps(meta, sort_keys=True)))
 
 
-def _read_checked(path: Path, key: dict) -> np.ndarray:
-    """Load a cache entry; raise ValueError naming the problem if it is unusable."""
+def _read_entry(path: Path, key: dict) -> np.ndarray:
+    """Load and check a cache entry; raise ValueError naming the problem if it is unusable."""
     try:
         with np.load(path, allow_pickle=False) as data:
-            pos = np.array(data["pos"])
-            meta = json.loads(str(data["meta"]))
+            pos, meta = np.array(data["pos"]), json.loads(str(data["meta"]))
     except Exception as err:  # zip, npy, json and key errors all mean "unreadable"
-        raise ValueError(f"unreadable ({type(err).__name__}: {err})") from err
+        raise ValueError(f"unreadable: {type(err).__name__}: {err}") from err
     shape = [key["n"], key["dim"]]
-    problems = [
-        ("key mismatch", meta.get("key") != key),
-        ("shape mismatch", list(pos.shape) != shape or meta.get("shape") != shape),
-        ("dtype is not float64", pos.dtype != np.float64),
-        ("checksum mismatch", meta.get("sha256") != _checksum(pos)),
-        ("positions outside the box", not (np.all(pos >= 0.0) and np.all(pos < key["box"]))),
+    checks = [
+        ("key mismatch", meta.get("key") == key),
+        ("shape mismatch", list(pos.shape) == shape and meta.get("shape") == shape),
+        ("dtype is not float64", pos.dtype == np.float64),
+        ("checksum mismatch", meta.get("sha256") == _checksum(pos)),
+        ("positions outside the box", bool(np.all((pos >= 0.0) & (pos < key["box"])))),
     ]
-    for what, bad in problems:
-        if bad:
-            raise ValueError(what)
+    for problem, ok in checks:
+        if not ok:
+            raise ValueError(problem)
     return pos
 
 
 def glass(
     dim: int, n: int, n_ngb: float, seed: int, box: float = 1.0, cache_dir=None
 ) -> np.ndarray:
-    """Relaxed glass from the cache, building and storing it (``relax_glass`` defaults) if needed.
+    """A relaxed glass (``relax_glass`` defaults) from the on-disk cache, built if missing.
 
-    The cache lives in ``cache_dir``, else ``$JAXSPH_CACHE_DIR``, else ``~/.cache/jaxsph``. A
-    corrupt, truncated or mismatched entry is reported with ``warnings.warn`` and rebuilt.
+    The cache is ``cache_dir``, else ``$JAXSPH_CACHE_DIR``, else ``~/.cache/jaxsph``. A corrupt,
+    truncated or mismatched entry is reported with ``warnings.warn``, rebuilt and overwritten.
     """
     key = cache_key(dim, n, n_ngb, seed, box)
-    path = _cache_path(Path(cache_dir) if cache_dir is not None else default_cache_dir(), key)
+    path = cache_path(Path(cache_dir) if cache_dir is not None else default_cache_dir(), key)
     if path.exists():
         try:
-            return _read_checked(path, key)
+            return _read_entry(path, key)
         except ValueError as err:
             warnings.warn(f"glass cache entry {path} is invalid ({err}); rebuilding", stacklevel=2)
     pos = relax_glass(dim, n, n_ngb, seed, box)
-    _write_atomic(path, pos, key, density_noise(pos, box, n_ngb, dim))
+    _write_entry(path, pos, key, density_noise(pos, box, n_ngb, dim))
     return pos

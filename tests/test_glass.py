@@ -1,0 +1,192 @@
+"""Glass initial conditions: relaxation quality, determinism and the on-disk cache."""
+
+import json
+import os
+import shutil
+
+import numpy as np
+import pytest
+
+from jaxsph.scenes import glass as g
+from jaxsph.scenes.lattice import lattice
+
+#: Small systems (dim -> n, n_ngb, box) and the largest relaxed noise accepted for each. The
+#: paper's glass has sigma_rho / rho ~ 1.1e-3 (sheet §10); these small glasses reach about 2e-4
+#: (2D) and 6e-4 (3D), so the thresholds sit at the paper's level, >= 3x above what is reached.
+#: 1D relaxes to the regular lattice (noise ~ 1e-14).
+SMALL = {1: (200, 8, 1.0), 2: (256, 20, 1.0), 3: (512, 40, 2.0)}
+MAX_NOISE = {1: 1e-3, 2: 1e-3, 3: 2e-3}
+#: Tiny system for the cache tests (each case relaxes once).
+TINY = dict(dim=2, n=64, n_ngb=12, seed=3)
+
+
+@pytest.fixture(scope="module")
+def relaxed():
+    """Relaxed small glasses with seed 0, built once per module: dim -> positions."""
+    return {dim: g.relax_glass(dim, n, k, seed=0, box=b) for dim, (n, k, b) in SMALL.items()}
+
+
+def _min_pair_distance(pos, box=1.0):
+    """Smallest periodic pair distance (brute force, small n only)."""
+    dx = pos[:, None, :] - pos[None, :, :]
+    dx -= box * np.round(dx / box)
+    r = np.sqrt(np.sum(dx * dx, axis=-1))
+    np.fill_diagonal(r, np.inf)
+    return r.min()
+
+
+@pytest.mark.parametrize("dim", [1, 2, 3])
+def test_positions_inside_box(relaxed, dim):
+    n, _, box = SMALL[dim]
+    pos = relaxed[dim]
+    assert pos.shape == (n, dim) and pos.dtype == np.float64
+    assert np.all(pos >= 0.0) and np.all(pos < box)
+    assert pos.max() > 0.9 * box  # the whole box is used (3D runs in a box of side 2)
+
+
+@pytest.mark.parametrize("dim", [1, 2, 3])
+def test_noise_reduced(relaxed, dim):
+    n, k, box = SMALL[dim]
+    start = g.density_noise(g.random_positions(dim, n, 0, box), box, k, dim)
+    noise = g.density_noise(relaxed[dim], box, k, dim)
+    assert noise < start / 5.0
+    assert noise < MAX_NOISE[dim]
+    assert g.density_noise(relaxed[dim], box, k, dim, adaptive=False) < MAX_NOISE[dim]
+
+
+@pytest.mark.parametrize("dim", [1, 2, 3])
+def test_no_clumped_pairs(relaxed, dim):
+    """A low noise from collapsed pairs (acting as heavier particles) would not count."""
+    n, _, box = SMALL[dim]
+    assert _min_pair_distance(relaxed[dim], box) > 0.5 * box * n ** (-1.0 / dim)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_noise_of_lattice_is_zero(dim):
+    pos = lattice(8, dim)
+    assert g.density_noise(pos, 1.0, 20, dim) < 1e-10
+    assert g.density_noise(pos, 1.0, 20, dim, adaptive=False) < 1e-10
+
+
+def test_deterministic(relaxed):
+    n, k, _ = SMALL[2]
+    np.testing.assert_array_equal(g.relax_glass(2, n, k, seed=0), relaxed[2])
+    assert not np.array_equal(g.relax_glass(2, n, k, seed=1), relaxed[2])
+
+
+def test_h0_too_large_is_refused():
+    with pytest.raises(ValueError, match="box/2"):
+        g.relax_glass(3, 20, 64, seed=0)
+
+
+# --- cache -------------------------------------------------------------------------------------
+
+
+def _entry(cache_dir):
+    """The single cache file in ``cache_dir``."""
+    (path,) = cache_dir.glob("glass_*.npz")
+    return path
+
+
+@pytest.fixture(scope="module")
+def pristine(tmp_path_factory):
+    """A cache dir with one TINY entry, built once: (entry path, positions)."""
+    cache_dir = tmp_path_factory.mktemp("pristine")
+    pos = g.glass(**TINY, cache_dir=cache_dir)
+    return _entry(cache_dir), pos
+
+
+@pytest.fixture
+def cached(tmp_path, pristine):
+    """A fresh cache dir holding a copy of the pristine entry: (dir, positions)."""
+    path, pos = pristine
+    shutil.copy2(path, tmp_path / path.name)
+    return tmp_path, pos
+
+
+def test_cache_hit_reuses_file(cached):
+    cache_dir, pos = cached
+    path = _entry(cache_dir)
+    before = os.stat(path)
+    again = g.glass(**TINY, cache_dir=cache_dir)
+    after = os.stat(path)
+    np.testing.assert_array_equal(again, pos)
+    # A rebuild would os.replace a new file (new inode, new mtime).
+    assert (after.st_ino, after.st_mtime_ns) == (before.st_ino, before.st_mtime_ns)
+    np.testing.assert_array_equal(pos, g.relax_glass(**TINY))
+
+
+def test_cache_metadata(cached):
+    cache_dir, pos = cached
+    with np.load(_entry(cache_dir)) as data:
+        meta = json.loads(str(data["meta"]))
+    assert meta["key"] == g.cache_key(TINY["dim"], TINY["n"], TINY["n_ngb"], TINY["seed"], 1.0)
+    assert meta["shape"] == [TINY["n"], TINY["dim"]]
+    assert meta["key"]["version"] == g.ALGORITHM_VERSION
+    assert 0.0 < meta["noise"] < 1e-2
+
+
+def test_cache_dir_from_env(tmp_path, monkeypatch):
+    monkeypatch.setenv("JAXSPH_CACHE_DIR", str(tmp_path))
+    assert g.default_cache_dir() == tmp_path
+    monkeypatch.delenv("JAXSPH_CACHE_DIR")
+    assert g.default_cache_dir().parts[-2:] == (".cache", "jaxsph")
+
+
+def _truncate(path):
+    data = path.read_bytes()
+    path.write_bytes(data[: len(data) // 2])
+
+
+def _garbage(path):
+    path.write_bytes(b"not a zip file at all")
+
+
+def _rewrite(path, pos_fn=lambda p: p, meta_fn=lambda m: m):
+    with np.load(path) as data:
+        pos, meta = np.array(data["pos"]), json.loads(str(data["meta"]))
+    with open(path, "wb") as f:
+        np.savez(f, pos=pos_fn(pos), meta=np.array(json.dumps(meta_fn(meta))))
+
+
+def _nudged(pos):
+    out = pos.copy()
+    out[0, 0] += 1e-9
+    return out
+
+
+def _bad_checksum(path):
+    _rewrite(path, pos_fn=_nudged)
+
+
+def _bad_key(path):
+    _rewrite(path, meta_fn=lambda m: {**m, "key": {**m["key"], "seed": m["key"]["seed"] + 1}})
+
+
+def _bad_shape(path):
+    _rewrite(path, pos_fn=lambda p: p[:-1])
+
+
+@pytest.mark.parametrize(
+    "corrupt, reason",
+    [
+        (_truncate, "unreadable"),
+        (_garbage, "unreadable"),
+        (_bad_checksum, "checksum mismatch"),
+        (_bad_key, "key mismatch"),
+        (_bad_shape, "shape mismatch"),
+    ],
+)
+def test_corrupt_entry_is_rebuilt(cached, corrupt, reason):
+    cache_dir, pos = cached
+    path = _entry(cache_dir)
+    corrupt(path)
+    with pytest.warns(UserWarning, match=reason):
+        rebuilt = g.glass(**TINY, cache_dir=cache_dir)
+    np.testing.assert_array_equal(rebuilt, pos)
+    np.testing.assert_array_equal(g._read_entry(path, g.cache_key(**_key_args())), pos)
+    assert list(cache_dir.iterdir()) == [path]  # no temporary files left behind
+
+
+def _key_args():
+    return dict(dim=TINY["dim"], n=TINY["n"], n_ngb=TINY["n_ngb"], seed=TINY["seed"], box=1.0)
