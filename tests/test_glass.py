@@ -4,6 +4,7 @@ import json
 import os
 import shutil
 
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -72,6 +73,21 @@ def test_deterministic(relaxed):
     n, k, _ = SMALL[2]
     np.testing.assert_array_equal(g.relax_glass(2, n, k, seed=0), relaxed[2])
     assert not np.array_equal(g.relax_glass(2, n, k, seed=1), relaxed[2])
+
+
+def test_overflow_is_redone():
+    """A list allocated too small overflows; the chunk is redone with a larger list."""
+    dim, n, k, _ = 2, *SMALL[2]
+    h0 = g.support_radius(dim, n, k)
+    start = jnp.asarray(g.random_positions(dim, n, 0))
+    tight = g.Dynamics(dim, n, 1.0, h0, capacity=0.7)
+    assert g._compiled(tight)[0].allocate(start).did_buffer_overflow
+    run = dict(steps=100, p_min=3e-3, p_half=35.0, tol=0.01, patience=2, log=None)
+    np.testing.assert_allclose(
+        g._relax(tight, start, **run),
+        g._relax(g.Dynamics(dim, n, 1.0, h0), start, **run),
+        atol=1e-9,
+    )
 
 
 def test_h0_too_large_is_refused():

@@ -7,16 +7,17 @@ where the nominal density is 1 (``m = box^dim / n``) the acceleration is the SPH
 
     a_i = -sum_j m (A_i + A_j) grad_i W(r_ij, h0),    A_i = p0 / rho_i^2 + (rho_i - mean(rho)),
 
-the exact gradient flow of ``E = m sum_i [-p0 / rho_i + (rho_i - mean(rho))^2 / 2]``:
+i.e. m a_i = -dE/dr_i with ``E = m sum_i [-p0 / rho_i + (rho_i - mean(rho))^2 / 2]``:
 
-- the constant-pressure term ``p0`` is the repulsion that spreads the random start into a
-  particle-like, well separated distribution (alone it settles at sigma_rho/rho ~ 3e-3);
-- the density-variance term drives sigma_rho down directly (alone it collapses close pairs, which
-  then act as one heavier particle, since grad W = 0 at r = 0).
+- the constant-pressure term (the suggested "artificial repulsive force") spreads the random
+  start into a well separated distribution; alone it stalls near sigma_rho/rho ~ 3e-3;
+- the density-variance term drives sigma_rho down directly; alone it lets pairs in underdense
+  regions attract (A_i + A_j < 0) and merge into "heavy particles" whose fixed-h density looks
+  uniform while the adaptive-h noise stays ~2e-2.
 
-``p0`` is annealed from 1 to ``p_min`` (halving every ``p_half`` steps). The dynamics are velocity
-damped and run in jit-compiled ``lax.scan`` chunks over a jax-md dense neighbour list, redoing a
-chunk after reallocating when the list overflows.
+``p0`` is annealed from 1 to a small floor ``p_min`` (halving every ``p_half`` steps). The
+dynamics are velocity damped and run in jit-compiled ``lax.scan`` chunks over a jax-md dense
+neighbour list; a chunk whose list overflowed is redone after reallocating with more room.
 """
 
 from __future__ import annotations
@@ -42,7 +43,7 @@ from jaxsph.io.atomic import atomic_path
 from jaxsph.neighbours import minimum_image
 
 #: Changes whenever the relaxation changes its output; part of the cache key.
-ALGORITHM_VERSION = "glass-v1"
+ALGORITHM_VERSION = "glass-v2"
 
 
 class RelaxState(NamedTuple):
@@ -94,7 +95,7 @@ def _acceleration(pos, idx, box, mass, h0, dim, p0):
     return jnp.stack([-jnp.sum(coef * d, axis=1) for d in comps], axis=1), rho
 
 
-def _neighbor_fn(box, cutoff, skin, dim):
+def _neighbor_fn(box, cutoff, skin, dim, capacity):
     """jax-md dense periodic neighbour list (cutoff + skin); 1D has no cell list, so O(n^2)."""
     displacement_fn, _ = space.periodic(box)
     return partition.neighbor_list(
@@ -102,6 +103,7 @@ def _neighbor_fn(box, cutoff, skin, dim):
         box,
         cutoff,
         dr_threshold=skin,
+        capacity_multiplier=capacity,
         format=partition.Dense,
         disable_cell_list=dim == 1,
     )
@@ -121,8 +123,9 @@ class Dynamics:
     dt: float = 0.4
     damping: float = 0.95
     skin: float = 0.25
-    max_dx: float = 0.05
+    max_dx: float = 0.0125
     chunk: int = 50
+    capacity: float = 1.25
 
 
 @functools.lru_cache(maxsize=8)
@@ -131,12 +134,12 @@ def _compiled(dyn: Dynamics):
 
     ``chunk_fn(state, nbrs, p0[chunk]) -> (state, nbrs, noise)`` runs ``dyn.chunk`` damped steps:
     v <- damping v + dt a; x <- x + dt v, each displacement capped at ``max_dx``. ``noise`` is
-    sigma/mean of the fixed-h0 density before the last step.
+    sigma/mean of the fixed-h0 density of the final state.
     """
     h0, box, dim = dyn.h0, dyn.box, dyn.dim
     mass, dt, max_dx = box**dim / dyn.n, dyn.dt * h0, dyn.max_dx * h0
     _, shift_fn = space.periodic(box)
-    neighbor_fn = _neighbor_fn(box, h0, dyn.skin * h0, dim)
+    neighbor_fn = _neighbor_fn(box, h0, dyn.skin * h0, dim, dyn.capacity)
 
     def step(carry, p0):
         state, nbrs = carry
@@ -145,13 +148,15 @@ def _compiled(dyn: Dynamics):
         vel = dyn.damping * state.vel + dt * acc
         norm = dt * jnp.sqrt(jnp.sum(vel * vel, axis=1, keepdims=True))
         vel = vel * jnp.minimum(1.0, max_dx / jnp.maximum(norm, 1e-300))
-        state = RelaxState(shift_fn(state.pos, dt * vel), vel)
-        return (state, nbrs), jnp.std(rho) / jnp.mean(rho)
+        return (RelaxState(shift_fn(state.pos, dt * vel), vel), nbrs), None
 
     @jax.jit
     def chunk_fn(state, nbrs, p0):
-        (state, nbrs), noise = lax.scan(step, (state, nbrs), p0)
-        return state, nbrs, noise[-1]
+        (state, nbrs), _ = lax.scan(step, (state, nbrs), p0)
+        nbrs = neighbor_fn.update(state.pos, nbrs)
+        _, r, mask, _ = _pairs(state.pos, nbrs.idx, box)
+        rho = _density(r, mask, mass, h0, dim)
+        return state, nbrs, jnp.std(rho) / jnp.mean(rho)
 
     return neighbor_fn, chunk_fn
 
@@ -174,6 +179,7 @@ def relax_glass(
     p_min: float | None = None,
     p_half: float = 35.0,
     skin: float = 0.25,
+    max_dx: float = 0.0125,
     tol: float = 0.01,
     patience: int = 2,
     log=None,
@@ -192,6 +198,8 @@ def relax_glass(
       floor is 3e-3 in 2D/3D and 0.1 in 1D (where a lower floor can trap coincident pairs, and
       the relaxed state is the regular lattice).
     - `skin`: neighbour-list skin in units of h0.
+    - `max_dx`: cap on a particle's displacement per step, in units of h0; it tames the random
+      start and so limits the (costly) neighbour-list rebuilds there.
     - `tol, patience`: once p0 = p_min, stop when ``patience`` chunks in a row lower the best
       fixed-h0 noise by less than the fraction ``tol``.
     - `log`: optional callable ``log(step, p0, noise)`` called after every chunk.
@@ -202,7 +210,7 @@ def relax_glass(
     if not h0 < 0.5 * box:
         raise ValueError(f"h0 = {h0:.3g} is not below box/2: use more particles or fewer n_ngb")
     p_min = (0.1 if dim == 1 else 3e-3) if p_min is None else p_min
-    dyn = Dynamics(dim, n, float(box), h0, dt, damping, skin, chunk=chunk)
+    dyn = Dynamics(dim, n, float(box), h0, dt, damping, skin, max_dx, chunk)
     with jax.enable_x64(True):
         pos = jnp.asarray(random_positions(dim, n, seed, box))
         return _relax(dyn, pos, steps, p_min, p_half, tol, patience, log)
@@ -212,13 +220,15 @@ def _relax(dyn: Dynamics, pos, steps, p_min, p_half, tol, patience, log):
     """Run chunks from ``pos`` until the stopping rule of ``relax_glass`` (x64 enabled)."""
     neighbor_fn, chunk_fn = _compiled(dyn)
     state = RelaxState(pos, jnp.zeros_like(pos))
+    extra = 0
     nbrs = neighbor_fn.allocate(state.pos)
     best_pos, best, stale, done = np.asarray(pos), np.inf, 0, 0
     while done < steps and stale < patience:
         p0 = _pressure_schedule(done, dyn.chunk, p_min, p_half)
         new_state, new_nbrs, noise = chunk_fn(state, nbrs, jnp.asarray(p0))
-        if new_nbrs.did_buffer_overflow:
-            nbrs = neighbor_fn.allocate(state.pos)
+        if new_nbrs.did_buffer_overflow:  # redo the chunk with a larger list
+            extra += max(8, nbrs.idx.shape[1])  # each new shape recompiles: grow fast
+            nbrs = neighbor_fn.allocate(state.pos, extra_capacity=extra)
             continue
         state, nbrs, noise, done = new_state, new_nbrs, float(noise), done + dyn.chunk
         if p0[0] <= p_min:
