@@ -53,7 +53,8 @@ def main(argv=None):
     if int(out.status.code) or bool(out.nbrs.overflow) or bool(out.nbrs.cutoff_short):
         print("warning: the timed chunk did not run cleanly", out.status, out.nbrs.overflow)
     pairs = float(jnp.sum(out.nbrs.mask))
-    passes = cfg.h_iters + 2  # h-solve evaluations (iters + final) and the force pass
+    # density summations per step (1 when linearised) plus the force pass
+    passes = (1 if cfg.h_linearised else cfg.h_iters + 1) + 1
     step_s = wall / steps
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     dev = jax.devices()[0]

@@ -20,6 +20,7 @@ def pair_conductivity(kappa, idx):
     return kappa[:, None] + kappa[idx]
 
 
-def conduction_rate(kappa_ij, T_i, T_j, rho_i, rho_j, mj, fbar):
-    """(du_i/dt)^cond of paper Eq. 9."""
-    return jnp.sum(mj * kappa_ij * (T_i[:, None] - T_j) / (rho_i[:, None] * rho_j) * fbar, axis=1)
+def conduction_rate(kappa_ij, T_i, T_j, inv_rho_i, inv_rho_j, mj, fbar):
+    """(du_i/dt)^cond of paper Eq. 9 (densities passed as 1/rho)."""
+    pair = mj * kappa_ij * (T_i[:, None] - T_j) * inv_rho_j * fbar
+    return inv_rho_i * jnp.sum(pair, axis=1)

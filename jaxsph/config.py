@@ -66,12 +66,14 @@ class Config:
     - ``fixed_dt``: always step with ``dt_max`` (False).
 
     **Smoothing-length solve and neighbours**:
-    - ``h_iters`` (1) Newton iterations per step from the previous h; if any particle is not
-      converged to ``h_tol`` (1e-6 relative), ``h_extra_iters`` (20) more are run.
+    - ``h_linearised`` (True): per step one density summation at the predicted h plus a
+      linearised Newton correction (O(g^2) from the exact sum, used only while g^2 < h_tol);
+      otherwise ``h_iters`` (1) full Newton iterations. Unconverged particles (``h_tol``,
+      1e-6 relative) get ``h_extra_iters`` (20) more.
     - ``h_init_iters`` (60): iterations of the first solve from the nominal h.
-    - ``h_margin`` (0.1): relative growth of h allowed between neighbour rebuilds.
-    - ``skin`` (0.3): neighbour-list skin as a fraction of the mean smoothing length.
-    - ``capacity_multiplier`` (1.3): neighbour capacity over the measured maximum.
+    - ``h_margin`` (0.04): relative growth of h allowed between neighbour rebuilds.
+    - ``skin`` (0.1): neighbour-list skin as a fraction of the mean smoothing length.
+    - ``capacity_multiplier`` (1.15): neighbour capacity over the measured maximum.
     """
 
     dim: int = 3
@@ -96,13 +98,14 @@ class Config:
     dt_max: float = 1e-4
     dt_min: float = 1e-9
     fixed_dt: bool = False
+    h_linearised: bool = True
     h_iters: int = 1
     h_extra_iters: int = 20
     h_init_iters: int = 60
     h_tol: float = 1e-6
-    h_margin: float = 0.06
-    skin: float = 0.15
-    capacity_multiplier: float = 1.3
+    h_margin: float = 0.04
+    skin: float = 0.1
+    capacity_multiplier: float = 1.15
 
     def replace(self, **changes) -> Config:
         """A copy with ``changes`` applied (the dataclass is frozen)."""

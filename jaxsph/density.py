@@ -41,8 +41,9 @@ def summation(r2, mask, mass, idx, h, dim):
     r = jnp.sqrt(jnp.where(mask, r2, 0.0))
     hi = h[:, None]
     mj = jnp.where(mask, mass[idx], 0.0)
-    rho = mass * kernel.w_self(h, dim) + jnp.sum(mj * kernel.w(r, hi, dim), axis=1)
-    drho = mass * kernel.dw_dh(0.0, h, dim) + jnp.sum(mj * kernel.dw_dh(r, hi, dim), axis=1)
+    w, dwdh = kernel.w_and_dw_dh(r, hi, dim)
+    rho = mass * kernel.w_self(h, dim) + jnp.sum(mj * w, axis=1)
+    drho = mass * kernel.dw_dh(0.0, h, dim) + jnp.sum(mj * dwdh, axis=1)
     return rho, drho
 
 
@@ -66,19 +67,27 @@ def h_tolerance(cfg, dtype) -> float:
     return max(float(cfg.h_tol), 64.0 * float(jnp.finfo(dtype).eps))
 
 
-@functools.partial(jax.jit, static_argnames=("cfg", "iters", "extra_iters"))
-def solve_h(pos, mass, h0, idx, mask, box, n_ngb, cfg, h_cap, iters, extra_iters):
+@functools.partial(jax.jit, static_argnames=("cfg", "iters", "extra_iters", "linearised"))
+def solve_h(pos, mass, h0, idx, mask, box, n_ngb, cfg, h_cap, iters, extra_iters, linearised=False):
     """Solve the fixed-kernel-mass condition for every h by bounded Newton steps in log h.
 
-    Starts from ``h0`` and runs ``iters`` steps; if any particle is then unconverged
-    (relative residual > :func:`h_tolerance`) runs ``extra_iters`` more. Each step is clipped to a
-    factor 1.25 and h is capped at ``h_cap`` (the neighbour list's reach). Returns a
-    :class:`DensityResult`; the residual is for the returned h.
+    Full mode (``linearised=False``): ``iters`` Newton steps from ``h0``, then, if any particle
+    is unconverged (relative residual > :func:`h_tolerance`), ``extra_iters`` more; a final
+    summation gives rho and f at the returned h.
+
+    Linearised mode (the time step, with ``h0`` from the continuity predictor): one summation
+    at ``h0`` and one Newton step whose linearisation is taken as exact, rho = N m / (V h^d);
+    this differs from the summation at the new h by O(g^2), g = ln(V h0^d rho / N m), so it is
+    used only when every g^2 < h_tol, else the full mode runs. The reported residual is g^2.
+
+    Each Newton step is clipped to a factor 1.25 and h is capped at ``h_cap`` (the neighbour
+    list's reach). Returns a :class:`DensityResult`.
     """
     dim = pos.shape[1]
     _, r2 = pair_separations(pos, idx, box)
     target = n_ngb * jnp.mean(mass) / kernel.volume_factor(dim)
     correct = cfg.use_bias_correction
+    tol = h_tolerance(cfg, pos.dtype)
 
     def evaluate(h):
         """(rho, exact d rho/dh for Newton, d rho/dh for f: Gadget-4 leaves the self term out)."""
@@ -89,21 +98,43 @@ def solve_h(pos, mass, h0, idx, mask, box, n_ngb, cfg, h_cap, iters, extra_iters
     def residual(h, rho):
         return h**dim * rho / target - 1.0
 
-    def newton(_, h):
-        rho, drho, _ = evaluate(h)
+    def newton_from(h, rho, drho):
         g = jnp.log(h**dim * rho / target)
         slope = dim + h * drho / rho
-        slope = jnp.where(slope > 0.1 * dim, slope, dim)
+        slope = jnp.maximum(slope, 0.1 * dim)  # floor; the step is clipped below
         step = jnp.clip(-g / slope, -0.22314355, 0.22314355)  # |step| <= log 1.25
-        return jnp.minimum(h * jnp.exp(step), h_cap)
+        return jnp.minimum(h * jnp.exp(step), h_cap), g
 
-    h = jax.lax.fori_loop(0, iters, newton, h0)
-    rho, _, _ = evaluate(h)
-    bad = jnp.any(jnp.abs(residual(h, rho)) > h_tolerance(cfg, pos.dtype))
-    h = jax.lax.cond(bad, lambda x: jax.lax.fori_loop(0, extra_iters, newton, x), lambda x: x, h)
-    rho, _, drho = evaluate(h)
-    f = grad_h_factor(rho, drho, h, dim)
-    return DensityResult(h=h, rho=rho, f=f, residual=jnp.abs(residual(h, rho)))
+    def newton(_, h):
+        rho, drho, _ = evaluate(h)
+        return newton_from(h, rho, drho)[0]
+
+    def full(h):
+        h = jax.lax.fori_loop(0, iters, newton, h)
+        rho, _, drho = evaluate(h)
+        bad = jnp.any(jnp.abs(residual(h, rho)) > tol)
+
+        def more(x):
+            x = jax.lax.fori_loop(0, extra_iters, newton, x)
+            r, _, d = evaluate(x)
+            return x, r, d
+
+        h, rho, drho = jax.lax.cond(bad, more, lambda x: (x, rho, drho), h)
+        f = grad_h_factor(rho, drho, h, dim)
+        return DensityResult(h=h, rho=rho, f=f, residual=jnp.abs(residual(h, rho)))
+
+    if not linearised:
+        return full(h0)
+
+    rho0, exact0, fdrho0 = evaluate(h0)
+    h1, g = newton_from(h0, rho0, exact0)
+    ok = jnp.all(g * g < tol) & jnp.all(h1 < h_cap)
+
+    def fast(_):
+        f = grad_h_factor(rho0, fdrho0, h0, dim)
+        return DensityResult(h=h1, rho=target / h1**dim, f=f, residual=g * g)
+
+    return jax.lax.cond(ok, fast, lambda _: full(h1), None)
 
 
 def nominal_h(rho, mass, n_ngb, dim):

@@ -14,7 +14,7 @@ import jax
 import jax.numpy as jnp
 
 from . import conduction, hydro, kernel, viscosity
-from .neighbours import pair_separations, safe_norm
+from .neighbours import pair_separations
 
 
 class Rates(NamedTuple):
@@ -29,8 +29,10 @@ class Rates(NamedTuple):
 
 
 class PairGeometry(NamedTuple):
+    """Shared pair quantities: separations, 1/r (0 for padding), m_j, F(r, h_i), F(r, h_j)."""
+
     dxs: list
-    r: jnp.ndarray
+    inv_r: jnp.ndarray
     mj: jnp.ndarray
     F_i: jnp.ndarray
     F_j: jnp.ndarray
@@ -45,18 +47,22 @@ def pair_geometry(pos, mass, h, idx, mask, box) -> PairGeometry:
     """Separations and kernel-gradient factors F(r, h_i), F(r, h_j) for the listed pairs."""
     dim = pos.shape[1]
     dxs, r2 = pair_separations(pos, idx, box)
-    r = safe_norm(r2, mask)
+    ok = mask & (r2 > 0)
+    inv_r = jnp.where(ok, jax.lax.rsqrt(jnp.where(ok, r2, 1.0)), 0.0)
+    r = r2 * inv_r
+    inv_h = 1.0 / h
     mj = jnp.where(mask, mass[idx], 0.0)
-    F_i = jnp.where(mask, kernel.f_grad(r, h[:, None], dim), 0.0)
-    F_j = jnp.where(mask, kernel.f_grad(r, h[idx], dim), 0.0)
-    return PairGeometry(dxs, r, mj, F_i, F_j)
+    F_i = jnp.where(mask, kernel.f_grad_inv(r, inv_h[:, None], dim), 0.0)
+    F_j = jnp.where(mask, kernel.f_grad_inv(r, inv_h[idx], dim), 0.0)
+    return PairGeometry(dxs, inv_r, mj, F_i, F_j)
 
 
 @jax.jit
 def conduction_pass(geo: PairGeometry, T, rho, idx, kappa):
     """(du/dt)^cond of paper Eq. 9 on the given pair geometry."""
     kij = conduction.pair_conductivity(kappa, idx)
-    return conduction.conduction_rate(kij, T, T[idx], rho, rho[idx], geo.mj, geo.fbar)
+    inv_rho = 1.0 / rho
+    return conduction.conduction_rate(kij, T, T[idx], inv_rho, inv_rho[idx], geo.mj, geo.fbar)
 
 
 @functools.partial(jax.jit, static_argnames=("use_viscosity", "use_conduction"))
@@ -78,25 +84,33 @@ def hydro_pass(
     use_viscosity: bool,
     use_conduction: bool,
 ) -> Rates:
-    """Accelerations and energy rates of Eqs. 6, 8 (+ Eq. 10, + Eq. 9 when enabled)."""
+    """Accelerations and energy rates of Eqs. 6, 8 (+ Eq. 10, + Eq. 9 when enabled).
+
+    The pressure and viscous pair coefficients are added before the reductions, so each
+    acceleration component is one sum over the pairs.
+    """
     geo = pair_geometry(pos, mass, h, idx, mask, box)
     vdotr = sum((vel[:, k][:, None] - vel[:, k][idx]) * geo.dxs[k] for k in range(pos.shape[1]))
     A = hydro.pressure_factor(f, P, rho)
-    acc, dudt, flux = hydro.pressure_terms(A, A[idx], geo.mj, geo.F_i, geo.F_j, geo.dxs, vdotr)
+    coef = hydro.pair_coefficient(A, A[idx], geo.F_i, geo.F_j)
+    flux = hydro.velocity_flux(geo.mj, geo.F_i, vdotr)
+    dudt = A * flux
 
-    w = viscosity.approach_speed(vdotr, geo.r)
+    w = viscosity.approach_speed(vdotr, geo.inv_r)
     vsig_ij = viscosity.signal_velocity(c[:, None], c[idx], w)
-    interacting = mask & (geo.r < jnp.maximum(h[:, None], h[idx]))
+    interacting = (geo.F_i < 0) | (geo.F_j < 0)  # r < max(h_i, h_j)
     vsig = jnp.maximum(jnp.max(jnp.where(interacting, vsig_ij, 0.0), axis=1), 2.0 * c)
 
     if use_viscosity:
         pi = viscosity.viscous_pi(params.alpha, vsig_ij, w, rho[:, None], rho[idx])
-        acc_v, dudt_v = viscosity.viscous_terms(pi, geo.mj, geo.fbar, geo.dxs, vdotr)
-        acc = [a + b for a, b in zip(acc, acc_v, strict=True)]
-        dudt = dudt + dudt_v
+        coef_v = viscosity.pair_coefficient(pi, geo.fbar)
+        dudt = dudt + viscosity.heating(geo.mj, coef_v, vdotr)
+        coef = coef + coef_v
 
+    mc = geo.mj * coef
+    acc = jnp.stack([-jnp.sum(mc * d, axis=1) for d in geo.dxs], axis=1)
     if use_conduction:
         dudt_cond = conduction_pass(geo, T, rho, idx, params.kappa)
     else:
         dudt_cond = jnp.zeros_like(dudt)
-    return Rates(jnp.stack(acc, axis=1), dudt, dudt_cond, vsig, f * flux)
+    return Rates(acc, dudt, dudt_cond, vsig, f * flux)

@@ -16,12 +16,12 @@ def pressure_factor(f, P, rho):
     return f * P / (rho * rho)
 
 
-def pressure_terms(A_i, A_j, mj, F_i, F_j, dxs, vdotr):
-    """(acceleration components, du/dt, sum_j m_j v_ij . grad_i W_ij(h_i)) of the pressure terms.
+def pair_coefficient(A_i, A_j, F_i, F_j):
+    """c_ij with dv_i/dt = -sum_j m_j c_ij r_ij (Eq. 6): c_ij = A_i F(h_i) + A_j F(h_j)."""
+    return A_i[:, None] * F_i + A_j * F_j
 
-    The last sum times f_i is the grad-h continuity rate d rho_i / dt.
-    """
-    coef = mj * (A_i[:, None] * F_i + A_j * F_j)
-    acc = [-jnp.sum(coef * d, axis=1) for d in dxs]
-    flux = jnp.sum(mj * F_i * vdotr, axis=1)
-    return acc, A_i * flux, flux
+
+def velocity_flux(mj, F_i, vdotr):
+    """sum_j m_j v_ij . grad_i W_ij(h_i); du_i/dt = A_i times this (Eq. 8), d rho_i/dt = f_i
+    times this."""
+    return jnp.sum(mj * F_i * vdotr, axis=1)

@@ -82,6 +82,9 @@ def _commit(old: Carry, new_state: State, new_nbrs: Neighbours, code, bad) -> Ca
         )
         return old._replace(status=status)
 
+    # A step taken with a troubled neighbour list is not judged: the driver redoes the chunk
+    # with a larger list, so the trouble flags must survive (and stop the scan).
+    code = jnp.where(neighbour_trouble(new_nbrs), 0, code)
     return jax.lax.cond(code == 0, lambda _: Carry(new_state, new_nbrs, old.status), fail, None)
 
 
@@ -137,12 +140,15 @@ def make_dynamic_step(cfg: Config, builder: NeighbourBuilder):
         vel_pred = vel_half + 0.5 * dt * s.acc
         u_pred = u_half + 0.5 * dt * s.dudt
 
-        nbrs = builder.update(carry.nbrs, pos, s.h)
+        # predictor from continuity: d ln h / dt = -(d ln rho / dt) / d
+        h_guess = s.h * jnp.exp(-dt * s.drho_dt / (s.rho * pos.shape[1]))
+        nbrs = builder.update(carry.nbrs, pos, h_guess)
         h_cap = nbrs.h_ref * (1.0 + spec.margin)
+        h_guess = jnp.minimum(h_guess, h_cap)
         dens = solve_h(
             pos,
             s.mass,
-            s.h,
+            h_guess,
             nbrs.idx,
             nbrs.mask,
             box,
@@ -151,6 +157,7 @@ def make_dynamic_step(cfg: Config, builder: NeighbourBuilder):
             h_cap,
             cfg.h_iters,
             cfg.h_extra_iters,
+            linearised=cfg.h_linearised,
         )
         cap_hit = jnp.any((dens.h >= h_cap) & (dens.residual > h_tolerance(cfg, pos.dtype)))
         nbrs = nbrs._replace(cutoff_short=nbrs.cutoff_short | cap_hit)
@@ -459,7 +466,7 @@ def advance(sim: Simulation, carry: Carry, t_target: float, *, steps_per_chunk: 
         steps_per_chunk = max(1, min(2000, math.ceil(remaining / cfg.dt_max * (1 + 1e-9))))
     params = cfg.params(carry.state.time.dtype)
     target = jnp.asarray(t_target, carry.state.time.dtype)
-    while float(carry.state.time) < t_target:
+    while float(carry.state.time) < float(target):  # compare in the run's dtype (float32)
         out = sim.chunk_fn(steps_per_chunk)(carry, params, target)
         if bool(neighbour_trouble(out.nbrs)):
             sim = sim.grown(out.nbrs, out.state)

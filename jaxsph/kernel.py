@@ -51,6 +51,14 @@ def f_grad(r, h, dim: int):
     return SIGMA[dim] * _dw_over_q(q, dim) / h ** (dim + 2)
 
 
+def f_grad_inv(r, inv_h, dim: int):
+    """:func:`f_grad` from 1/h (no division per pair); zero for r >= h."""
+    q = r * inv_h
+    ih2 = inv_h * inv_h
+    norm = SIGMA[dim] * ih2 * ih2 * (inv_h if dim == 3 else (1.0 if dim == 2 else 1.0 / inv_h))
+    return norm * _dw_over_q(q, dim)
+
+
 def dw_dr(r, h, dim: int):
     """Radial derivative dW/dr (<= 0)."""
     return r * f_grad(r, h, dim)
@@ -60,6 +68,22 @@ def dw_dh(r, h, dim: int):
     """Smoothing-length derivative dW/dh = -sigma_d h^-(d+1) [d w(q) + q w'(q)] (sheet §1)."""
     q = r / h
     return -SIGMA[dim] * (dim * _w(q, dim) + q * q * _dw_over_q(q, dim)) / h ** (dim + 1)
+
+
+def w_and_dw_dh(r, h, dim: int):
+    """(W, dW/dh) sharing one evaluation of the powers of (1 - q): the density pass."""
+    q = r / h
+    s = jnp.clip(1.0 - q, 0.0, None)
+    if dim == 1:
+        s4 = (s * s) * (s * s)
+        shape = s4 * s * (1.0 + 5.0 * q + 8.0 * q * q)
+        dq = -14.0 * s4 * (1.0 + 4.0 * q)
+    else:
+        s5 = (s * s) * (s * s) * s
+        shape = s5 * s * (1.0 + 6.0 * q + (35.0 / 3.0) * q * q)
+        dq = -(56.0 / 3.0) * s5 * (1.0 + 5.0 * q)
+    norm = SIGMA[dim] / h**dim
+    return norm * shape, -norm / h * (dim * shape + q * q * dq)
 
 
 def volume_factor(dim: int) -> float:

@@ -87,12 +87,6 @@ def pair_separations(pos, idx, box):
     return dxs, r2
 
 
-def safe_norm(r2, mask):
-    """|r| with a zero-safe square root (gradients stay finite at r = 0)."""
-    ok = mask & (r2 > 0)
-    return jnp.where(ok, jnp.sqrt(jnp.where(ok, r2, 1.0)), 0.0)
-
-
 def _jaxmd_fn(spec: NeighbourSpec, n: int, dim: int):
     disp, _ = space.periodic(spec.box)
     cells = spec.box / (spec.r_list + spec.skin)

@@ -14,10 +14,9 @@ from __future__ import annotations
 import jax.numpy as jnp
 
 
-def approach_speed(vdotr, r):
+def approach_speed(vdotr, inv_r):
     """w_ij <= 0: radial relative speed of approaching pairs, 0 for receding ones."""
-    w = jnp.where(r > 0, vdotr / jnp.where(r > 0, r, 1.0), 0.0)
-    return jnp.minimum(w, 0.0)
+    return jnp.minimum(vdotr * inv_r, 0.0)
 
 
 def signal_velocity(c_i, c_j, w):
@@ -30,9 +29,11 @@ def viscous_pi(alpha, vsig, w, rho_i, rho_j):
     return -0.5 * alpha * vsig * w / (0.5 * (rho_i + rho_j))
 
 
-def viscous_terms(pi, mj, fbar, dxs, vdotr):
-    """(acceleration components, du/dt) of the viscous pair terms."""
-    coef = mj * pi * fbar
-    acc = [-jnp.sum(coef * d, axis=1) for d in dxs]
-    dudt = 0.5 * jnp.sum(coef * vdotr, axis=1)
-    return acc, dudt
+def pair_coefficient(pi, fbar):
+    """c_ij of the viscous force, dv_i/dt = -sum_j m_j c_ij r_ij, c_ij = Pi_ij F_bar_ij."""
+    return pi * fbar
+
+
+def heating(mj, coef, vdotr):
+    """(du_i/dt)^visc = 1/2 sum_j m_j Pi_ij v_ij . grad_i W_bar_ij (>= 0)."""
+    return 0.5 * jnp.sum(mj * coef * vdotr, axis=1)

@@ -56,3 +56,15 @@ def test_h_derivative_against_finite_difference(dim):
 def test_self_value_3d():
     # sheet §1: W(0, h) = 495 / (32 pi h^3) = 4.924 / h^3
     assert abs(float(kernel.w_self(1.0, 3)) - 4.92385) < 1e-5
+
+
+@pytest.mark.parametrize("dim", [1, 2, 3])
+def test_inverse_h_form_equals_direct_form(dim):
+    r = np.linspace(0.0, 0.8, 33)
+    h = 0.7
+    np.testing.assert_allclose(
+        kernel.f_grad_inv(r, 1 / h, dim), kernel.f_grad(r, h, dim), rtol=1e-13, atol=1e-13
+    )
+    w, dwdh = kernel.w_and_dw_dh(r, h, dim)
+    np.testing.assert_allclose(w, kernel.w(r, h, dim), rtol=1e-13, atol=1e-14)
+    np.testing.assert_allclose(dwdh, kernel.dw_dh(r, h, dim), rtol=1e-13, atol=1e-13)
