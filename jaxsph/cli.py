@@ -1,221 +1,319 @@
-"""The ``jaxsph`` command line: a thin layer over the Python API (conventions.md).
+"""``jaxsph`` command line: a thin layer over :mod:`jaxsph.scenes`, :mod:`jaxsph.run` and
+:mod:`jaxsph.report` (docs/conventions.md, "Command line").
 
-    jaxsph run [--set key=value ...] [--out DIR] [--quiet]
+    jaxsph run [SCENE|FILE.toml] [--set key=value ...] [--out DIR] [--restart DIR] [--quiet]
     jaxsph scenes
+    jaxsph analyze DIR
 
-Exit codes: 0 success, 2 bad input (one line naming the value), 1 numerical failure.
+Exit codes: 0 success; 2 bad arguments or bad input (one line naming the bad value); 1 a run
+stopped by a numerical failure (its one-line message; the last good snapshot is kept).
 """
 
 from __future__ import annotations
 
 import argparse
-import dataclasses
+import math
 import sys
 import time
+import tomllib
 from pathlib import Path
+from typing import Any
 
-SCENES = {
-    "spinodal": "2D/3D spinodal decomposition, rho0 = 0.5 quenched to T0 (default 0.8), "
-    "thermostat on; the embedded default (2D)",
-}
+from jaxsph.config import ConfigError
+from jaxsph.errors import SimulationError
+from jaxsph.io import CheckpointError, SeriesError, SnapshotError
 
-RUN_KEYS = {"n": int, "t_end": float, "out_every": float, "seed": int, "dtype": str, "rho0": float}
-DEFAULTS = {
-    "dim": 2,
-    "n_ngb": 30.0,
-    "thermostat": True,
-    "dt_max": 1e-3,
-    "n": 1600,
-    "t_end": 3.0,
-    "out_every": 0.5,
-    "seed": 0,
-    "dtype": "float64",
-    "rho0": 0.5,
-    "T0": 0.8,
-}
+DEFAULT_SCENE = "default"
+DEFAULT_OUT_ROOT = Path("runs")
+
+#: Errors that mean "bad input": exit code 2 with their one-line message.
+INPUT_ERRORS = (ConfigError, SnapshotError, CheckpointError, SeriesError)
 
 
-class InputError(ValueError):
-    """Bad command-line input; the message is one line."""
+class UsageError(Exception):
+    """A command-line problem reported as one line with exit code 2."""
 
 
-def _parse_value(key, text, typ):
-    try:
-        if typ is bool:
-            if text.lower() in ("1", "true", "yes", "on"):
-                return True
-            if text.lower() in ("0", "false", "no", "off"):
-                return False
-            raise ValueError
-        return typ(text)
-    except ValueError:
-        raise InputError(f"invalid {key} = {text!r}: expected {typ.__name__}") from None
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors raised as :class:`UsageError` instead of exiting."""
+
+    def error(self, message):
+        raise UsageError(message)
 
 
-def parse_settings(pairs):
-    """``key=value`` strings to a dict of typed values (Config fields and run keys)."""
-    from .config import Config
-
-    fields = {f.name: f.type for f in dataclasses.fields(Config)}
-    types = {"int": int, "float": float, "bool": bool, "bool | None": bool}
-    out = dict(DEFAULTS)
-    for item in pairs or []:
-        if "=" not in item:
-            raise InputError(f"invalid --set {item!r}: use key=value")
-        key, text = item.split("=", 1)
-        if key in RUN_KEYS:
-            out[key] = _parse_value(key, text, RUN_KEYS[key])
-        elif key in fields:
-            out[key] = _parse_value(key, text, types.get(fields[key], float))
-        else:
-            allowed = ", ".join(sorted(set(fields) | set(RUN_KEYS)))
-            raise InputError(f"unknown key {key!r}: allowed keys are {allowed}")
-    if out["dtype"] not in ("float32", "float64"):
-        raise InputError(f"invalid dtype = {out['dtype']!r}: allowed float32 or float64")
-    for key in ("n", "t_end", "out_every", "rho0"):
-        if not out[key] > 0:
-            raise InputError(f"invalid {key} = {out[key]!r}: allowed > 0")
-    return out
-
-
-def run_spinodal(settings, out_dir: Path, quiet: bool) -> int:
-    """Run the spinodal scene, writing snapshots, series.csv and report.md into ``out_dir``."""
-    import jax
-
-    if settings["dtype"] == "float64":
-        jax.config.update("jax_enable_x64", True)
-    import jax.numpy as jnp
-    import numpy as np
-
-    from . import __version__, integrate
-    from .analysis import binodal, characteristic_lengths, phase_stats
-    from .config import Config
-    from .io import SeriesWriter, write_snapshot
-    from .scenes.lattice import lattice
-    from .state import internal_energy_total, kinetic_energy
-
-    cfg_keys = {f.name for f in dataclasses.fields(Config)}
-    cfg = Config(**{k: v for k, v in settings.items() if k in cfg_keys}).validate(settings["n"])
-    dim = cfg.dim
-    n_side = max(2, round(settings["n"] ** (1.0 / dim)))
-    pos = lattice(n_side, dim, box=cfg.box, jitter=0.1, seed=settings["seed"])
-    n = len(pos)
-    dtype = jnp.float64 if settings["dtype"] == "float64" else jnp.float32
-    mass = settings["rho0"] * cfg.box**dim / n
-    t_wall = time.perf_counter()
-    sim, carry = integrate.setup(cfg, pos, mass, T=cfg.T0, dtype=dtype)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    params = {k: v for k, v in dataclasses.asdict(cfg).items()}
-    params.update(
-        scene="spinodal",
-        version=__version__,
-        seed=settings["seed"],
-        dtype=settings["dtype"],
-        kernel="wendland_c4",
-        rho0=settings["rho0"],
+def build_parser() -> argparse.ArgumentParser:
+    """The ``jaxsph`` argument parser (subcommands run, scenes, analyze)."""
+    parser = _Parser(prog="jaxsph", description="Differentiable SPH of van der Waals fluids.")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    run = sub.add_parser("run", help="run a scene (default: the embedded 2D spinodal run)")
+    run.add_argument("scene", nargs="?", help="scene name (see `jaxsph scenes`) or FILE.toml")
+    run.add_argument(
+        "--set",
+        dest="sets",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a parameter (any Config field or scene key); repeatable",
     )
-    series = SeriesWriter(out_dir)
-    n_out = int(round(settings["t_end"] / settings["out_every"]))
-    rho_c = 1.0 / (3.0 * cfg.b)
-    for k in range(n_out + 1):
-        if k:
-            sim, carry = integrate.advance(sim, carry, k * settings["out_every"])
-        s = carry.state
-        pos_np, rho_np, T_np = (np.asarray(a, np.float64) for a in (s.pos, s.rho, s.T))
-        write_snapshot(
-            out_dir / f"snapshot_{k:04d}.hdf5",
-            pos=s.pos,
-            vel=s.vel,
-            ids=s.ids,
-            mass=s.mass,
-            u=s.u,
-            rho=s.rho,
-            h=s.h,
-            T=s.T,
-            P=s.P,
-            time=float(s.time),
-            box=cfg.box,
-            dim=dim,
-            parameters=params,
-        )
-        st = phase_stats(rho_np, T_np, rho_c)
-        xi_l, xi_v = characteristic_lengths(pos_np, rho_np, cfg.box, rho_c)
-        ek, ei = float(kinetic_energy(s)), float(internal_energy_total(s))
-        series.append(
-            dict(
-                time=float(s.time),
-                step=int(s.step),
-                dt=float(s.dt),
-                E_kin=ek,
-                E_int=ei,
-                E_tot=ek + ei,
-                T_mean=float(np.mean(T_np)),
-                T_liq=st["T_mean_liq"],
-                T_vap=st["T_mean_vap"],
-                rho_med_liq=st["rho_med_liq"],
-                rho_med_vap=st["rho_med_vap"],
-                xi_l=xi_l,
-                xi_v=xi_v,
-                n_flagged=0,
-            )
-        )
-        if not quiet and sys.stderr.isatty():
-            el = time.perf_counter() - t_wall
-            print(
-                f"\rt = {float(s.time):.3f} / {settings['t_end']:g}  ({el:.0f} s)",
-                end="",
-                file=sys.stderr,
-            )
-    wall = time.perf_counter() - t_wall
-    rv, rl, _ = binodal(cfg.T0, cfg.a, cfg.b, cfg.k_B)
-    report = [
-        "# jaxsph run report: spinodal",
-        "",
-        f"- particles: {n} ({dim}D), n_ngb = {cfg.n_ngb:g}, dtype {settings['dtype']}",
-        f"- final time: {float(carry.state.time):.4g}, steps: {int(carry.state.step)}",
-        f"- wall time: {wall:.1f} s",
-        f"- mean T at the end: {float(np.mean(T_np)):.6f} (T0 = {cfg.T0})",
-        f"- median liquid density: {st['rho_med_liq']:.4f} (binodal {rl:.4f})",
-        f"- median vapour density: {st['rho_med_vap']:.4f} (binodal {rv:.4f})",
-        f"- liquid particles: {st['n_liq']} of {n}; xi_l = {xi_l:.4f}, xi_v = {xi_v:.4f}",
-    ]
-    (out_dir / "report.md").write_text("\n".join(report) + "\n")
-    if not quiet:
-        print("\n".join(report[2:]))
+    run.add_argument("--out", help="output directory (default: runs/SCENE, numbered if taken)")
+    run.add_argument("--restart", metavar="DIR", help="continue the run in DIR from its checkpoint")
+    run.add_argument("--quiet", action="store_true", help="no progress line")
+    sub.add_parser("scenes", help="list the built-in scenes")
+    analyze = sub.add_parser("analyze", help="recompute figures and report.md from snapshots")
+    analyze.add_argument("dir", help="a run's output directory")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the command line with ``argv`` (default ``sys.argv[1:]``); returns the exit code."""
+    try:
+        args = build_parser().parse_args(argv)
+    except UsageError as err:
+        return _fail(str(err), 2)
+    except SystemExit as err:  # --help
+        return int(err.code or 0)
+    command = {"run": _cmd_run, "scenes": _cmd_scenes, "analyze": _cmd_analyze}[args.command]
+    try:
+        return command(args)
+    except (UsageError, *INPUT_ERRORS) as err:
+        return _fail(str(err), 2)
+    except SimulationError as err:
+        return _fail(str(err), 1)
+
+
+# ---------------------------------------------------------------------------------------------
+# Subcommands
+
+
+def _cmd_scenes(args) -> int:
+    from jaxsph import scenes
+
+    names = scenes.scene_names()
+    width = max(len(n) for n in names)
+    for name in names:
+        print(f"{name:<{width}}  {scenes.get_scene(name).summary}")
     return 0
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="jaxsph", description="van der Waals SPH in JAX")
-    sub = ap.add_subparsers(dest="command", required=True)
-    run = sub.add_parser("run", help="run a scene (default: 2D spinodal with thermostat)")
-    run.add_argument("scene", nargs="?", default="spinodal")
-    run.add_argument("--set", action="append", metavar="KEY=VALUE", default=[])
-    run.add_argument("--out", default="jaxsph_out")
-    run.add_argument("--quiet", action="store_true")
-    sub.add_parser("scenes", help="list the built-in scenes")
-    try:
-        args = ap.parse_args(argv)
-    except SystemExit as e:
-        return int(e.code or 0)
-    if args.command == "scenes":
-        for name, text in SCENES.items():
-            print(f"{name:12s} {text}")
-        return 0
-    from .config import ConfigError
-    from .errors import SimulationError
+def _cmd_analyze(args) -> int:
+    from jaxsph import report
 
+    where = Path(args.dir)
+    if not where.is_dir():
+        raise UsageError(f"invalid DIR = '{where}': allowed an existing output directory")
+    path = report.analyze(where)
+    print(f"jaxsph: wrote {path}")
+    return 0
+
+
+def _cmd_run(args) -> int:
+    from jaxsph import run
+
+    overrides = parse_sets(args.sets)
+    progress = ProgressLine(sys.stderr) if _show_progress(args.quiet) else None
+    started = time.perf_counter()
+    if args.restart is not None:
+        results = _restart(args, overrides, progress)
+    else:
+        name, params = _resolve(args.scene, overrides)
+        _enable_dtype(params["dtype"])
+        out = Path(args.out) if args.out else _default_out(name)
+        _say(args.quiet, f"jaxsph: running {name} into {out}")
+        try:
+            results = run.run_scene(name, params, out, progress=progress)
+        except run.OutputError as err:
+            raise UsageError(str(err)) from None
+        except OSError as err:
+            raise UsageError(
+                f"invalid out = '{out}': cannot write ({err.strerror or err})"
+            ) from err
+        finally:
+            if progress is not None:
+                progress.close()
+    wall = time.perf_counter() - started
+    for r in results:
+        _say(
+            args.quiet,
+            f"jaxsph: done {r.outdir}: N = {r.n}, t = {r.time:.6g}, {r.steps} steps, "
+            f"{wall:.1f} s; report {r.outdir / 'report.md'}",
+        )
+    return 0
+
+
+def _restart(args, overrides, progress):
+    """``run --restart DIR``: only t_end may change; the scene comes from the checkpoint."""
+    from jaxsph import run
+
+    where = Path(args.restart)
+    if args.scene is not None:
+        raise UsageError(f"invalid SCENE = '{args.scene}' with --restart: allowed none")
+    if args.out is not None and Path(args.out).resolve() != where.resolve():
+        raise UsageError(f"invalid --out = '{args.out}' with --restart: allowed only DIR itself")
+    extra = sorted(set(overrides) - {"t_end"})
+    if extra:
+        key = extra[0]
+        raise UsageError(
+            f"invalid --set {key}={overrides[key]} with --restart: allowed only t_end "
+            "(the other parameters come from the checkpoint)"
+        )
+    if not where.is_dir():
+        raise UsageError(f"invalid --restart = '{where}': allowed an existing run directory")
+    _enable_dtype(_restart_dtype(where))
     try:
-        if args.scene not in SCENES:
-            raise InputError(f"unknown scene {args.scene!r}: allowed {', '.join(SCENES)}")
-        settings = parse_settings(args.set)
-        return run_spinodal(settings, Path(args.out), args.quiet)
-    except (InputError, ConfigError) as e:
-        print(f"jaxsph: {e}", file=sys.stderr)
-        return 2
-    except SimulationError as e:
-        print(f"jaxsph: {e}", file=sys.stderr)
-        return 1
+        return run.restart(where, t_end=overrides.get("t_end"), progress=progress)
+    except run.OutputError as err:
+        raise UsageError(str(err)) from None
+    finally:
+        if progress is not None:
+            progress.close()
+
+
+def _restart_dtype(where: Path) -> str:
+    """The dtype of the run (or first started sweep member) in ``where``."""
+    import json
+
+    from jaxsph import run
+
+    sweep = where / run.SWEEP_INFO_NAME
+    if sweep.is_file():
+        try:
+            return str(json.loads(sweep.read_text())["parameters"]["dtype"])
+        except (OSError, ValueError, KeyError, TypeError) as err:
+            raise UsageError(
+                f"invalid --restart = '{where}': unreadable sweep.json ({err})"
+            ) from None
+    meta = run.read_checkpoint_meta(where / run.CHECKPOINT_NAME)
+    return str(meta["config"]["parameters"]["dtype"])
+
+
+# ---------------------------------------------------------------------------------------------
+# Parameters
+
+
+def parse_sets(items: list[str]) -> dict[str, str]:
+    """``["key=value", …]`` as a dict (later repeats win); UsageError for a malformed item."""
+    out = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        key = key.strip()
+        if not sep or not key:
+            raise UsageError(f"invalid --set {item!r}: allowed KEY=VALUE, e.g. --set n=2000")
+        out[key] = value.strip()
+    return out
+
+
+def read_toml(path: Path) -> dict[str, Any]:
+    """Top-level keys of a TOML parameter file (same keys as --set, plus ``scene``)."""
+    try:
+        with path.open("rb") as f:
+            data = tomllib.load(f)
+    except OSError as err:
+        raise UsageError(f"invalid FILE = '{path}': cannot read ({err.strerror or err})") from None
+    except tomllib.TOMLDecodeError as err:
+        raise UsageError(f"invalid FILE = '{path}': not TOML ({err})") from None
+    for key, value in data.items():
+        if isinstance(value, dict):
+            raise UsageError(f"invalid key {key!r} in {path}: allowed top-level keys, no tables")
+    return data
+
+
+def _resolve(scene_arg: str | None, overrides: dict[str, str]):
+    """(scene name, resolved parameters) from the SCENE/FILE argument and --set overrides."""
+    from jaxsph import scenes
+
+    values: dict[str, Any] = {}
+    name = DEFAULT_SCENE
+    if scene_arg is not None and (scene_arg.endswith(".toml") or Path(scene_arg).is_file()):
+        values = read_toml(Path(scene_arg))
+        name = values.pop("scene", DEFAULT_SCENE)
+        if not isinstance(name, str):
+            raise UsageError(f"invalid scene = {name!r} in {scene_arg}: allowed a scene name")
+    elif scene_arg is not None:
+        name = scene_arg
+    scene = scenes.get_scene(name)
+    return name, scenes.resolve(scene, {**values, **overrides})
+
+
+def _enable_dtype(dtype: str) -> None:
+    """float64 runs need x64 switched on before any array is made; compiled steps are cached
+    on disk (``$JAXSPH_CACHE_DIR/xla``, else ``~/.cache/jaxsph/xla``) unless a JAX compilation
+    cache is already configured."""
+    import jax
+
+    from jaxsph.scenes.glass import default_cache_dir
+
+    if dtype == "float64":
+        jax.config.update("jax_enable_x64", True)
+    if jax.config.jax_compilation_cache_dir is None:
+        jax.config.update("jax_compilation_cache_dir", str(default_cache_dir() / "xla"))
+
+
+def _default_out(scene: str) -> Path:
+    """``runs/SCENE``, or ``runs/SCENE-2``, ``-3`` … when taken."""
+    base = DEFAULT_OUT_ROOT / scene
+    candidate, k = base, 1
+    while candidate.exists() and any(candidate.iterdir()):
+        k += 1
+        candidate = base.with_name(f"{scene}-{k}")
+    return candidate
+
+
+# ---------------------------------------------------------------------------------------------
+# Output
+
+
+def _fail(message: str, code: int) -> int:
+    line = " ".join(str(message).split())  # exactly one line
+    print(f"jaxsph: error: {line}", file=sys.stderr)
+    return code
+
+
+def _say(quiet: bool, message: str) -> None:
+    if not quiet:
+        print(message, file=sys.stderr)
+
+
+def _show_progress(quiet: bool) -> bool:
+    return not quiet and sys.stderr.isatty()
+
+
+class ProgressLine:
+    """``\\r``-updated progress on a terminal: simulated time, steps/s and ETA."""
+
+    def __init__(self, stream):
+        self.stream = stream
+        self.start = None
+        self.shown = False
+
+    def __call__(self, t: float, step: int, t_end: float) -> None:
+        now = time.perf_counter()
+        if self.start is None:
+            self.start = (now, t, step)
+            return
+        wall0, t0, step0 = self.start
+        elapsed = max(now - wall0, 1e-9)
+        rate = (step - step0) / elapsed
+        eta = (t_end - t) * elapsed / (t - t0) if t > t0 else math.inf
+        self.stream.write(
+            f"\rt = {t:.4g} / {t_end:.4g}  {rate:7.1f} steps/s  ETA {_duration(eta)}   "
+        )
+        self.stream.flush()
+        self.shown = True
+
+    def close(self) -> None:
+        if self.shown:
+            self.stream.write("\n")
+            self.stream.flush()
+            self.shown = False
+
+
+def _duration(seconds: float) -> str:
+    if not math.isfinite(seconds):
+        return "--"
+    seconds = int(round(seconds))
+    h, rest = divmod(seconds, 3600)
+    m, s = divmod(rest, 60)
+    return f"{h}h{m:02d}m" if h else f"{m}m{s:02d}s"
 
 
 if __name__ == "__main__":

@@ -1,47 +1,321 @@
-"""The command line: exit codes and one-line messages; a tiny spinodal run."""
+"""The command line: every scene runs at a tiny size; bad input exits 2 with one line."""
 
+import io
+import json
+import os
+import shutil
+import subprocess
+import sys
+
+import h5py
+import jax
 import numpy as np
+import pytest
 
-from jaxsph.cli import main
-from jaxsph.io import read_series, read_snapshot
+from jaxsph.cli import ProgressLine, main
+from jaxsph.io import list_snapshots, read_series, read_snapshot
+from jaxsph.run import output_times
+
+#: Two outputs after t = 0, two steps each (dt_max binds at this size): seconds per run.
+TINY = {"dim": 2, "n": 400, "n_ngb": 20, "dt_max": 1e-3, "out_every": 2e-3, "t_end": 4e-3}
 
 
-def test_scenes_lists_the_default(capsys):
+def sets(**changes):
+    """``--set`` arguments of the tiny size with ``changes``."""
+    out = []
+    for key, value in {**TINY, **changes}.items():
+        out += ["--set", f"{key}={value}"]
+    return out
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _caches(request):
+    """Glasses and compiled steps are cached across test sessions in pytest's cache dir."""
+    if jax.config.jax_compilation_cache_dir is None:
+        jax.config.update("jax_compilation_cache_dir", str(request.config.cache.mkdir("xla")))
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+    old = os.environ.get("JAXSPH_CACHE_DIR")
+    os.environ["JAXSPH_CACHE_DIR"] = str(request.config.cache.mkdir("jaxsph-glass"))
+    yield
+    if old is None:
+        os.environ.pop("JAXSPH_CACHE_DIR")
+    else:
+        os.environ["JAXSPH_CACHE_DIR"] = old
+
+
+@pytest.fixture(scope="module")
+def spinodal_run(tmp_path_factory):
+    """A tiny spinodal run shared by the output checks."""
+    out = tmp_path_factory.mktemp("cli") / "sd"
+    assert main(["run", "spinodal", *sets(T0=0.75), "--out", str(out), "--quiet"]) == 0
+    return out
+
+
+def one_line_error(capsys) -> str:
+    err = capsys.readouterr().err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    return lines[0]
+
+
+# ---------------------------------------------------------------------------------------------
+# Listing
+
+
+def test_scenes_prints_one_line_per_scene(capsys):
     assert main(["scenes"]) == 0
-    assert "spinodal" in capsys.readouterr().out
-
-
-def test_bad_inputs_exit_2_with_one_line(capsys, tmp_path):
-    for argv, word in [
-        (["run", "--set", "bogus=1"], "bogus"),
-        (["run", "--set", "kappa=-1"], "kappa"),
-        (["run", "--set", "n=abc"], "n"),
-        (["run", "--set", "dtype=float16"], "dtype"),
-        (["run", "nosuchscene"], "nosuchscene"),
-    ]:
-        assert main(argv + ["--out", str(tmp_path)]) == 2
-        err = capsys.readouterr().err.strip()
-        assert len(err.splitlines()) == 1 and word in err
-
-
-def test_tiny_run_writes_snapshots_series_and_report(tmp_path):
-    argv = [
-        "run",
-        "--set",
-        "n=400",
-        "--set",
-        "t_end=0.02",
-        "--set",
-        "out_every=0.01",
-        "--out",
-        str(tmp_path),
-        "--quiet",
+    lines = capsys.readouterr().out.strip().splitlines()
+    names = [line.split()[0] for line in lines]
+    assert names == [
+        "default",
+        "conduction",
+        "conduction-dynamic",
+        "spinodal",
+        "quench-sweep",
+        "nucleation",
     ]
+    assert "one after another" in lines[names.index("quench-sweep")]
+
+
+def test_python_m_jaxsph_scenes():
+    done = subprocess.run(
+        [sys.executable, "-m", "jaxsph", "scenes"], capture_output=True, text=True, timeout=120
+    )
+    assert done.returncode == 0 and "conduction-dynamic" in done.stdout
+
+
+# ---------------------------------------------------------------------------------------------
+# Every scene runs
+
+
+@pytest.mark.parametrize("scene", ["default", "conduction", "conduction-dynamic", "nucleation"])
+def test_scene_runs_from_the_command_line(scene, tmp_path):
+    out = tmp_path / scene
+    assert main(["run", scene, *sets(), "--out", str(out), "--quiet"]) == 0
+    snaps = list_snapshots(out)
+    assert [p.name for p in snaps] == [f"snapshot_000{i}.hdf5" for i in range(3)]
+    last = read_snapshot(snaps[-1])
+    assert abs(last.time - 4e-3) < 1e-15 and last.n == 400
+    assert last.parameters["scene"] == scene
+    series = read_series(out / "series.csv")
+    np.testing.assert_array_equal(series["step"], [0, 2, 4])
+    assert (out / "checkpoint.hdf5").is_file() and (out / "report.md").is_file()
+    assert json.loads((out / "run.json").read_text())["status"] == "finished"
+    if scene.startswith("conduction"):
+        assert (out / "conduction.png").is_file()
+        first = read_snapshot(snaps[0])
+        x, T = first.pos[:, 0], first.T
+        # the step in T within the density noise a (rho - rho0) / k
+        np.testing.assert_allclose(T, np.where(x < 0.5, 0.8, 1.0) + 2.0 * (first.rho - 1.5))
+        if scene == "conduction":
+            np.testing.assert_array_equal(last.pos, first.pos)  # particles held at rest
+    else:
+        np.testing.assert_allclose(series["T_mean"], last.parameters["T0"], atol=1e-12)
+        assert (out / "density_0002.png").is_file()
+
+
+def test_spinodal_outputs(spinodal_run):
+    snap = read_snapshot(spinodal_run / "snapshot_0002.hdf5")
+    p = snap.parameters
+    assert (p["kappa"], p["alpha"], p["T0"], p["scene"], p["dtype"]) == (
+        0.01,
+        1.0,
+        0.75,
+        "spinodal",
+        "float64",
+    )
+    assert p["kernel"] == "wendland_c4" and p["seed"] == 0 and p["n"] == 400
+    assert p["thermostat"] is True and p["rho0"] == 0.5 and "version" in p
+    series = read_series(spinodal_run / "series.csv")
+    assert list(series)[:14] == [
+        "time",
+        "step",
+        "dt",
+        "E_kin",
+        "E_int",
+        "E_tot",
+        "T_mean",
+        "T_liq",
+        "T_vap",
+        "rho_med_liq",
+        "rho_med_vap",
+        "xi_l",
+        "xi_v",
+        "n_flagged",
+    ]
+    np.testing.assert_allclose(series["time"], [0.0, 2e-3, 4e-3], rtol=0, atol=1e-15)
+    np.testing.assert_allclose(series["T_mean"], 0.75, atol=1e-12)  # thermostat holds T0
+    np.testing.assert_array_equal(series["xi_v"], 1.0)  # no liquid yet: xi_v = L
+    np.testing.assert_allclose(series["E_kin"][0], 0.0, atol=0)
+    report = (spinodal_run / "report.md").read_text()
+    assert "binodal at T0 = 0.75" in report and "| particles | 400 |" in report
+
+
+def test_float32_run_lands_on_the_output_times(tmp_path):
+    out = tmp_path / "f32"
+    assert main(["run", "spinodal", *sets(dtype="float32"), "--out", str(out), "--quiet"]) == 0
+    with h5py.File(out / "snapshot_0002.hdf5", "r") as f:
+        assert f["PartType0/Coordinates"].dtype == np.float32
+        assert f["Header"].attrs["Flag_DoublePrecision"] == 0
+    series = read_series(out / "series.csv")
+    np.testing.assert_array_equal(series["step"], [0, 2, 4])
+    np.testing.assert_allclose(series["time"], [0.0, 2e-3, 4e-3], rtol=1e-7)
+    np.testing.assert_allclose(series["T_mean"], 0.8, rtol=1e-6)
+
+
+def test_quench_sweep_runs_members_in_subdirectories(tmp_path):
+    out = tmp_path / "sweep"
+    argv = ["run", "quench-sweep", *sets(T0s="0.8,1.05"), "--out", str(out), "--quiet"]
     assert main(argv) == 0
-    snap = read_snapshot(tmp_path / "snapshot_0002.hdf5")
-    assert abs(snap.time - 0.02) < 1e-12 and snap.n == 400
-    assert snap.parameters["kappa"] == 0.01 and snap.parameters["scene"] == "spinodal"
-    series = read_series(tmp_path / "series.csv")
-    # the thermostat holds the mean temperature at T0 = 0.8 at every output
-    np.testing.assert_allclose(series["T_mean"], 0.8, atol=1e-12)
-    assert (tmp_path / "report.md").exists()
+    for member, T0 in (("T0_0.80", 0.8), ("T0_1.05", 1.05)):
+        snap = read_snapshot(out / member / "snapshot_0002.hdf5")
+        assert snap.parameters["T0"] == T0 and snap.parameters["scene"] == "quench-sweep"
+        assert (out / member / "report.md").is_file()
+    summary = (out / "report.md").read_text()
+    assert "2 of 2 members" in summary and "| T0_1.05 | 1.05 |" in summary
+    assert "| T0_0.80 | 0.8 | 0.004 |" in summary and "| 1.457 |" in summary  # binodal liquid
+
+
+def test_toml_file_takes_the_same_keys(tmp_path):
+    path = tmp_path / "run.toml"
+    path.write_text(
+        'scene = "nucleation"\n'
+        + "".join(f"{k} = {v}\n" for k, v in {**TINY, "t_end": 2e-3}.items())
+        + "thermostat = false\n"
+    )
+    out = tmp_path / "out"
+    assert main(["run", str(path), "--set", "T0=1.05", "--out", str(out), "--quiet"]) == 0
+    p = read_snapshot(out / "snapshot_0001.hdf5").parameters
+    assert p["scene"] == "nucleation" and p["T0"] == 1.05 and p["thermostat"] is False
+
+
+def test_analyze_recomputes_the_report(spinodal_run, tmp_path, capsys):
+    copy = tmp_path / "copy"
+    shutil.copytree(spinodal_run, copy)
+    (copy / "report.md").unlink()
+    (copy / "density_0002.png").unlink()
+    assert main(["analyze", str(copy)]) == 0
+    assert (copy / "density_0002.png").is_file()
+    assert (copy / "report.md").read_text().startswith("# jaxsph run report: spinodal")
+
+
+# ---------------------------------------------------------------------------------------------
+# Bad input: exit 2 and one line naming the key and value
+
+
+@pytest.mark.parametrize(
+    "args, words",
+    [
+        (["--set", "bogus=1"], ["bogus", "allowed"]),
+        (["--set", "n=abc"], ["n = 'abc'", "integer"]),
+        (["--set", "thermostat=perhaps"], ["thermostat", "perhaps", "true or false"]),
+        (["--set", "dim=2", "--set", "kappa=-1"], ["kappa = -1.0", ">= 0"]),
+        (["--set", "dim=2", "--set", "n_ngb=0.5"], ["n_ngb = 0.5", "> 1"]),
+        (["--set", "dim=2", "--set", "n=100", "--set", "n_ngb=90"], ["n_ngb = 90.0", "<"]),
+        (["--set", "dtype=float16"], ["dtype = 'float16'", "float32 or float64"]),
+        (["--set", "dim=4"], ["dim = 4", "2 or 3"]),
+        (["--set", "rho0=3"], ["rho0 = 3.0", "1/b"]),
+        (["--set", "T0=-1"], ["T0 = -1.0", "> 0"]),
+        (["--set", "t_end=1", "--set", "out_every=2"], ["out_every = 2.0", "t_end"]),
+        (["--set", "noequals"], ["noequals", "KEY=VALUE"]),
+        (["nosuchscene"], ["nosuchscene", "allowed", "spinodal"]),
+        (["--bogus-flag"], ["--bogus-flag"]),
+    ],
+)
+def test_bad_run_input_exits_2_with_one_line(args, words, tmp_path, capsys):
+    assert main(["run", *args, "--out", str(tmp_path / "o")]) == 2
+    line = one_line_error(capsys)
+    for word in words:
+        assert word in line, line
+    assert not (tmp_path / "o").exists()
+
+
+def test_bad_toml_exits_2(tmp_path, capsys):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("n = = 3\n")
+    assert main(["run", str(bad)]) == 2
+    assert "not TOML" in one_line_error(capsys)
+    unknown = tmp_path / "unknown.toml"
+    unknown.write_text('scene = "spinodal"\nfoo = 1\n')
+    assert main(["run", str(unknown)]) == 2
+    assert "unknown key 'foo'" in one_line_error(capsys)
+    typed = tmp_path / "typed.toml"
+    typed.write_text("thermostat = 3\n")
+    assert main(["run", str(typed)]) == 2
+    assert "invalid thermostat = 3" in one_line_error(capsys)
+
+
+def test_existing_output_directory_is_refused(spinodal_run, capsys):
+    assert main(["run", "spinodal", *sets(), "--out", str(spinodal_run), "--quiet"]) == 2
+    assert "--restart" in one_line_error(capsys)
+
+
+def test_analyze_refuses_missing_and_damaged_snapshots(spinodal_run, tmp_path, capsys):
+    assert main(["analyze", str(tmp_path / "nowhere")]) == 2
+    assert "nowhere" in one_line_error(capsys)
+    assert main(["analyze", str(tmp_path)]) == 2
+    assert "no snapshot" in one_line_error(capsys)
+    damaged = tmp_path / "damaged"
+    shutil.copytree(spinodal_run, damaged)
+    data = (damaged / "snapshot_0001.hdf5").read_bytes()
+    (damaged / "snapshot_0001.hdf5").write_bytes(data[: len(data) // 2])
+    assert main(["analyze", str(damaged)]) == 2
+    assert "snapshot_0001.hdf5" in one_line_error(capsys)
+    foreign = tmp_path / "foreign"
+    foreign.mkdir()
+    with h5py.File(foreign / "snapshot_0000.hdf5", "w") as f:
+        f["x"] = 1
+    assert main(["analyze", str(foreign)]) == 2
+    assert "not a jaxsph snapshot" in one_line_error(capsys)
+
+
+# ---------------------------------------------------------------------------------------------
+# Numerical failure: exit 1, last good snapshot kept
+
+
+def test_numerical_failure_exits_1_and_keeps_the_last_good_snapshot(tmp_path, capsys):
+    out = tmp_path / "fail"
+    # eta_acc tiny: the Eq. 13 acceleration step falls below dt_min at the first step
+    argv = ["run", "spinodal", *sets(dt_min=1e-3, eta_acc=1e-14), "--out", str(out), "--quiet"]
+    assert main(argv) == 1
+    line = one_line_error(capsys)
+    assert "step 1" in line and "timestep collapsed below dt_min" in line
+    assert [p.name for p in list_snapshots(out)] == ["snapshot_0000.hdf5"]
+    info = json.loads((out / "run.json").read_text())
+    assert info["status"] == "failed" and "dt_min" in info["message"]
+
+
+# ---------------------------------------------------------------------------------------------
+# Pieces
+
+
+def test_output_times_are_multiples_of_out_every():
+    np.testing.assert_array_equal(output_times(0.3, 0.1), [0.0, 0.1, 0.2, 0.30000000000000004])
+    np.testing.assert_array_equal(output_times(0.25, 0.1), [0.0, 0.1, 0.2, 0.25])
+    assert len(output_times(5.0, 0.1)) == 51
+
+
+def test_progress_line_shows_time_rate_and_eta():
+    class Terminal(io.StringIO):
+        def isatty(self):
+            return True
+
+    stream = Terminal()
+    line = ProgressLine(stream)
+    line(0.0, 0, 1.0)
+    line(0.5, 100, 1.0)
+    line.close()
+    text = stream.getvalue()
+    assert text.startswith("\rt = 0.5 / 1") and "steps/s" in text and "ETA" in text
+    assert text.endswith("\n")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("scene", ["conduction", "spinodal"])
+def test_3d_scene_runs(scene, tmp_path):
+    out = tmp_path / scene
+    argv = ["run", scene, *sets(dim=3, n=1000, n_ngb=40), "--out", str(out), "--quiet"]
+    assert main(argv) == 0
+    snap = read_snapshot(out / "snapshot_0002.hdf5")
+    assert snap.dim == 3 and snap.pos.shape == (1000, 3) and snap.parameters["dim"] == 3
+    np.testing.assert_allclose(snap.mass, (1.5 if scene == "conduction" else 0.5) / 1000)

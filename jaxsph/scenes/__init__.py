@@ -1,0 +1,11 @@
+"""Built-in scenes (initial conditions and run metadata) and their registry."""
+
+from jaxsph.scenes import conduction as conduction
+from jaxsph.scenes import spinodal as spinodal
+from jaxsph.scenes.registry import Scene as Scene
+from jaxsph.scenes.registry import SceneSetup as SceneSetup
+from jaxsph.scenes.registry import get_scene as get_scene
+from jaxsph.scenes.registry import resolve as resolve
+from jaxsph.scenes.registry import scene_names as scene_names
+
+__all__ = ["Scene", "SceneSetup", "conduction", "get_scene", "resolve", "scene_names", "spinodal"]

@@ -1,0 +1,504 @@
+"""The run driver: a scene's start -> snapshots, series, checkpoints and a report in OUTDIR.
+
+Output ``k`` is taken at time ``k * out_every`` (and at ``t_end``); the driver advances to each
+output time in turn, so a restart from the checkpoint of output ``k`` replays exactly the same
+chunks as an uninterrupted run and ends in the bitwise same state on the same machine.
+
+Files (docs/conventions.md): ``snapshot_NNNN.hdf5`` (every parameter in /Parameters),
+``series.csv`` (one row per output), ``checkpoint.hdf5`` (overwritten atomically at every output:
+the full :class:`~jaxsph.integrate.Carry`, step, PRNG key, neighbour spec and capacities,
+config), ``run.json`` (scene, parameters, status, wall time) and, at the end, ``report.md`` and
+PNG figures. A sweep writes ``sweep.json`` and one such directory per member.
+
+Typical use::
+
+    params = scenes.resolve(scenes.get_scene("spinodal"), {"dim": 2, "n": 2000})
+    results = run.run_scene("spinodal", params, "out/sd")
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import time as _time
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import h5py
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxsph import __version__, report
+from jaxsph.config import Config, ConfigError
+from jaxsph.density import nominal_h
+from jaxsph.errors import H_SOLVE, SimulationError, Status
+from jaxsph.integrate import Carry, Simulation, advance, setup
+from jaxsph.io import (
+    CheckpointError,
+    SeriesWriter,
+    list_snapshots,
+    load_checkpoint,
+    save_checkpoint,
+    snapshot_path,
+    write_snapshot,
+)
+from jaxsph.io.atomic import atomic_write_bytes
+from jaxsph.io.checkpoints import FORMAT_NAME
+from jaxsph.io.series import REQUIRED_COLUMNS
+from jaxsph.neighbours import Neighbours, NeighbourSpec
+from jaxsph.scenes import registry
+from jaxsph.scenes.registry import SceneSetup
+from jaxsph.state import State
+
+KERNEL = "wendland_c4"
+CHECKPOINT_NAME = "checkpoint.hdf5"
+RUN_INFO_NAME = "run.json"
+SWEEP_INFO_NAME = "sweep.json"
+SERIES_COLUMNS = (*REQUIRED_COLUMNS, "n_liq", "n_vap", "rho_max")
+
+#: Called after every output with (time, step, t_end).
+ProgressFn = Callable[[float, int, float], None]
+
+
+class OutputError(ValueError):
+    """An output directory that cannot be used (already holds a run, or no run to restart)."""
+
+
+class RunResult(NamedTuple):
+    """Summary of one finished run."""
+
+    outdir: Path
+    n: int
+    steps: int
+    time: float
+    wall_s: float
+    outputs: int
+
+
+@dataclasses.dataclass
+class _Context:
+    """Everything the output loop needs besides the simulation."""
+
+    outdir: Path
+    scene: str
+    params: dict[str, Any]
+    times: np.ndarray
+    dtype: Any
+    wall_before: float
+    started: float
+    series: SeriesWriter
+    progress: ProgressFn | None
+
+    def wall(self) -> float:
+        return self.wall_before + (_time.perf_counter() - self.started)
+
+
+# ---------------------------------------------------------------------------------------------
+# Public entry points
+
+
+def output_times(t_end: float, out_every: float) -> np.ndarray:
+    """0, out_every, 2 out_every, … <= t_end, plus t_end when it is not (nearly) a multiple."""
+    k = int(math.floor(t_end / out_every * (1.0 + 1e-12)))
+    times = [i * out_every for i in range(k + 1)]
+    if t_end > times[-1] * (1.0 + 1e-9) + 1e-300:
+        times.append(t_end)
+    return np.asarray(times, dtype=np.float64)
+
+
+def run_scene(
+    scene: str,
+    params: Mapping[str, Any],
+    outdir,
+    *,
+    progress: ProgressFn | None = None,
+) -> list[RunResult]:
+    """Run the registered ``scene`` with resolved ``params`` (see ``scenes.resolve``) into
+    ``outdir``; a sweep runs its members one after another into subdirectories.
+
+    **Returns:** one :class:`RunResult` per run (one, or one per sweep member).
+    """
+    spec = registry.get_scene(scene)
+    outdir = Path(outdir)
+    if spec.members is None:
+        _refuse_existing(outdir)
+        return [_build_and_run(spec, dict(params), outdir, progress)]
+    members = spec.members(dict(params))
+    _refuse_existing(outdir)
+    _write_json(
+        outdir / SWEEP_INFO_NAME,
+        {"scene": scene, "parameters": _jsonable(params), "members": [m for m, _ in members]},
+    )
+    results = [_build_and_run(spec, p, outdir / m, progress) for m, p in members]
+    report.analyze_sweep(outdir)
+    return results
+
+
+def _build_and_run(spec, params, outdir, progress) -> RunResult:
+    """Build the scene's start (the glass may be relaxed here) and run it; the wall time
+    includes the build."""
+    started = _time.perf_counter()
+    return run(spec.build(params), outdir, progress=progress, started=started)
+
+
+def run(
+    scene: SceneSetup,
+    outdir,
+    *,
+    progress: ProgressFn | None = None,
+    started: float | None = None,
+) -> RunResult:
+    """Run ``scene`` from t = 0 into a new output directory ``outdir``; ``started`` is the
+    ``time.perf_counter()`` the wall time counts from (default: now)."""
+    outdir = Path(outdir)
+    dtype = _dtype(scene.dtype)
+    _refuse_existing(outdir)
+    started = _time.perf_counter() if started is None else started
+    params = _jsonable(scene.parameters)
+    _write_run_info(outdir, scene.name, params, status="running")
+    sim, carry = setup(scene.config, scene.pos, scene.mass, u=scene.u, T=scene.T, dtype=dtype)
+    ctx = _Context(
+        outdir=outdir,
+        scene=scene.name,
+        params=params,
+        times=output_times(scene.t_end, scene.out_every),
+        dtype=dtype,
+        wall_before=0.0,
+        started=started,
+        series=SeriesWriter(outdir, SERIES_COLUMNS),
+        progress=progress,
+    )
+    _write_output(ctx, 0, sim, carry)
+    return _drive(ctx, sim, carry, 0)
+
+
+def restart(outdir, *, t_end: float | None = None, progress: ProgressFn | None = None):
+    """Continue the run (or sweep) in ``outdir`` from its checkpoint, optionally to a new
+    ``t_end``; the result equals an uninterrupted run's.
+
+    **Returns:** a list of :class:`RunResult` (one per run; one per sweep member).
+    """
+    outdir = Path(outdir)
+    sweep = outdir / SWEEP_INFO_NAME
+    if sweep.is_file():
+        return _restart_sweep(outdir, _read_json(sweep), t_end, progress)
+    return [restart_run(outdir, t_end=t_end, progress=progress)]
+
+
+def restart_run(outdir, *, t_end: float | None = None, progress: ProgressFn | None = None):
+    """Continue the single run in ``outdir`` from ``outdir/checkpoint.hdf5``."""
+    outdir = Path(outdir)
+    path = outdir / CHECKPOINT_NAME
+    meta = read_checkpoint_meta(path)
+    scene, params = meta["config"]["scene"], dict(meta["config"]["parameters"])
+    if t_end is not None:
+        params["t_end"] = registry.coerce("t_end", t_end, "float")
+    cfg, p = registry.split(params)
+    dtype = _dtype(p["dtype"])
+    started = _time.perf_counter()
+    sim, carry, ck = restore(path, meta, cfg, dtype)
+    index = int(ck.extra["output_index"])
+    t_now = float(carry.state.time)
+    _require_restartable(params["t_end"], t_now)
+    for stale in list_snapshots(outdir)[index + 1 :]:
+        stale.unlink()
+    series = SeriesWriter(outdir, SERIES_COLUMNS)
+    series.truncate_after(int(carry.state.step))
+    _write_run_info(outdir, scene, params, status="running")
+    ctx = _Context(
+        outdir=outdir,
+        scene=scene,
+        params=params,
+        times=output_times(params["t_end"], p["out_every"]),
+        dtype=dtype,
+        wall_before=float(ck.extra.get("wall_s", 0.0)),
+        started=started,
+        series=series,
+        progress=progress,
+    )
+    return _drive(ctx, sim, carry, index)
+
+
+# ---------------------------------------------------------------------------------------------
+# Output loop
+
+
+def _drive(ctx: _Context, sim: Simulation, carry: Carry, index: int) -> RunResult:
+    """Advance to each remaining output time, writing outputs; then the report."""
+    t_end = float(ctx.times[-1])
+    try:
+        for k in range(index + 1, len(ctx.times)):
+            target = float(np.asarray(ctx.times[k], dtype=ctx.dtype))
+            sim, carry = advance_with_retry(sim, carry, target)
+            _write_output(ctx, k, sim, carry)
+            if ctx.progress is not None:
+                ctx.progress(float(carry.state.time), int(carry.state.step), t_end)
+    except SimulationError as err:
+        _write_run_info(ctx.outdir, ctx.scene, ctx.params, status="failed", message=str(err))
+        raise
+    result = RunResult(
+        outdir=ctx.outdir,
+        n=int(carry.state.pos.shape[0]),
+        steps=int(carry.state.step),
+        time=float(carry.state.time),
+        wall_s=ctx.wall(),
+        outputs=len(ctx.times),
+    )
+    _write_run_info(ctx.outdir, ctx.scene, ctx.params, status="finished", result=result)
+    report.analyze(ctx.outdir, wall_s=result.wall_s)
+    return result
+
+
+def advance_with_retry(sim: Simulation, carry: Carry, target: float, retries: int = 2):
+    """:func:`~jaxsph.integrate.advance`, redone from ``carry`` with larger neighbour lists
+    when it fails.
+
+    Workaround: a step that both overflows a neighbour list and fails (the dropped pairs make
+    the h solve fail) is reported as a numerical failure, because the engine keeps the old,
+    unflagged list on failure, so ``advance`` does not regrow and redo the chunk itself. The
+    redo is deterministic, so restarts stay bitwise equal. A failure that persists with larger
+    lists is raised, as is any failure other than the h solve's.
+    """
+    for attempt in range(retries + 1):
+        try:
+            return advance(sim, carry, target)
+        except SimulationError as err:
+            if attempt == retries or not err.code & H_SOLVE:
+                raise
+            sim = regrown(sim, carry)
+            carry = carry._replace(nbrs=sim.fresh_neighbours(carry.state))
+    raise AssertionError("unreachable")
+
+
+def regrown(sim: Simulation, carry: Carry) -> Simulation:
+    """A simulation with more room in both neighbour lists (jax-md dense and compact)."""
+    spec = sim.spec
+    extra = max(16, 2 * spec.extra_capacity, int(carry.nbrs.big.max_occupancy) // 2)
+    bigger = spec.grown(k_max=math.ceil(1.25 * spec.k_max), extra_capacity=extra)
+    return Simulation(sim.cfg, bigger, sim.n)
+
+
+def snapshot_parameters(scene: str, params: Mapping[str, Any]) -> dict[str, Any]:
+    """Everything that goes into a snapshot's /Parameters group."""
+    return {**params, "scene": scene, "version": __version__, "kernel": KERNEL}
+
+
+def _write_output(ctx: _Context, index: int, sim: Simulation, carry: Carry) -> None:
+    """Snapshot ``index``, its series row, then the checkpoint (in that order)."""
+    s = jax.device_get(carry.state)
+    cfg = sim.cfg
+    write_snapshot(
+        snapshot_path(ctx.outdir, index),
+        pos=s.pos,
+        vel=s.vel,
+        ids=s.ids,
+        mass=s.mass,
+        u=s.u,
+        rho=s.rho,
+        h=s.h,
+        T=s.T,
+        P=s.P,
+        time=float(s.time),
+        box=cfg.box,
+        dim=cfg.dim,
+        parameters=snapshot_parameters(ctx.scene, ctx.params),
+    )
+    diag = report.diagnostics(s.pos, s.vel, s.mass, s.u, s.rho, s.T, cfg.box, cfg.b)
+    row = {"time": float(s.time), "step": int(s.step), "dt": float(s.dt)}
+    row.update({k: diag[k] for k in SERIES_COLUMNS if k in diag})
+    row["n_flagged"] = int(carry.status.count)
+    ctx.series.append(row)
+    save_checkpoint(
+        ctx.outdir / CHECKPOINT_NAME,
+        state=carry,
+        step=int(s.step),
+        key=jax.random.PRNGKey(int(ctx.params["seed"])),
+        capacity=capacity(sim, carry),
+        config={"scene": ctx.scene, "parameters": ctx.params},
+        extra={"output_index": index, "time": float(s.time), "wall_s": ctx.wall()},
+    )
+
+
+# ---------------------------------------------------------------------------------------------
+# Checkpoint restore
+
+
+def capacity(sim: Simulation, carry: Carry) -> dict[str, Any]:
+    """Neighbour sizes a restart needs to rebuild the same compiled step."""
+    big = carry.nbrs.big
+    return {
+        "n": int(sim.n),
+        "spec": dataclasses.asdict(sim.spec),
+        "max_occupancy": int(big.max_occupancy),
+        "cell_list_capacity": big.cell_list_capacity,
+    }
+
+
+def read_checkpoint_meta(path) -> dict[str, Any]:
+    """The JSON parts (config, capacity, extra) of a checkpoint, without its arrays.
+
+    Raises :class:`CheckpointError` with a one-line message for a missing, truncated or foreign
+    file.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(f"{path}: no such checkpoint file; pass a run's output directory")
+    if not h5py.is_hdf5(path):
+        raise CheckpointError(f"{path}: not an HDF5 file; pass a checkpoint written by jaxsph")
+    try:
+        with h5py.File(path, "r") as f:
+            fmt = f.attrs.get("format")
+            fmt = fmt.decode() if isinstance(fmt, bytes) else fmt
+            if fmt != FORMAT_NAME:
+                raise CheckpointError(f"{path}: not a jaxsph checkpoint (no format mark)")
+            meta = {k: json.loads(f.attrs[k]) for k in ("config", "capacity", "extra")}
+            leaves = f["state"]
+            meta["leaf_dtypes"] = [leaves[f"leaf_{i:05d}"].dtype for i in range(len(leaves))]
+    except CheckpointError:
+        raise
+    except (OSError, KeyError, ValueError) as err:
+        reason = str(err).splitlines()[0] if str(err) else type(err).__name__
+        raise CheckpointError(
+            f"{path}: unreadable checkpoint, probably truncated ({reason})"
+        ) from None
+    try:
+        meta["config"]["scene"], meta["config"]["parameters"]["dtype"]
+        NeighbourSpec(**meta["capacity"]["spec"])
+        int(meta["extra"]["output_index"])
+    except (KeyError, TypeError) as err:
+        raise CheckpointError(f"{path}: not a jaxsph run checkpoint (lacks {err})") from None
+    return meta
+
+
+def restore(path, meta: Mapping[str, Any], cfg: Config, dtype):
+    """(sim, carry, checkpoint) rebuilt from ``path`` with the saved neighbour spec and list."""
+    cap = meta["capacity"]
+    if np.dtype(meta["leaf_dtypes"][0]) != np.dtype(dtype):
+        raise CheckpointError(
+            f"{path}: positions are {meta['leaf_dtypes'][0]} but the run's dtype is "
+            f"{np.dtype(dtype)}; the checkpoint does not belong to this run"
+        )
+    sim = Simulation(cfg, NeighbourSpec(**cap["spec"]), int(cap["n"]))
+    ck = load_checkpoint(path, _template_carry(sim, cap, meta["leaf_dtypes"]))
+    return sim, ck.state, ck
+
+
+def _template_carry(sim: Simulation, cap: Mapping[str, Any], leaf_dtypes) -> Carry:
+    """A Carry of the saved tree structure: scalar placeholders of the stored leaf dtypes, and a
+    jax-md list of this simulation's builder with the saved static capacities."""
+    n, dim, box = sim.n, sim.cfg.dim, sim.cfg.box
+    dtype = jnp.dtype(leaf_dtypes[0])
+    rng = np.random.default_rng(0)
+    pos = jnp.asarray(rng.uniform(0.0, box, (n, dim)), dtype)
+    h = jnp.full((n,), nominal_h(1.0, box**dim / n, sim.cfg.n_ngb, dim), dtype)
+    big = sim.builder.allocate(pos, h).big
+    big = dataclasses.replace(
+        big,
+        max_occupancy=int(cap["max_occupancy"]),
+        cell_list_capacity=cap["cell_list_capacity"],
+    )
+    nbrs = Neighbours(*[big if f == "big" else 0 for f in Neighbours._fields])
+    like = Carry(State(*[0] * len(State._fields)), nbrs, Status(*[0] * len(Status._fields)))
+    leaves, treedef = jax.tree_util.tree_flatten(like)
+    if len(leaves) != len(leaf_dtypes):
+        raise CheckpointError(
+            f"checkpoint holds {len(leaf_dtypes)} arrays, this jaxsph's run state has "
+            f"{len(leaves)}; restart with the jaxsph version that wrote it"
+        )
+    return jax.tree_util.tree_unflatten(treedef, [np.zeros((), d) for d in leaf_dtypes])
+
+
+def _require_restartable(t_end: float, t_now: float) -> None:
+    if t_end < t_now * (1.0 - 1e-12):
+        raise ConfigError(
+            f"invalid t_end = {t_end!r}: allowed >= the checkpoint time t = {t_now:.6g}"
+        )
+
+
+def _restart_sweep(outdir: Path, info, t_end, progress) -> list[RunResult]:
+    """Restart each started member, run the members not yet started."""
+    spec = registry.get_scene(info["scene"])
+    params = dict(info["parameters"])
+    if t_end is not None:
+        params["t_end"] = registry.coerce("t_end", t_end, "float")
+    results = []
+    for member, p in spec.members(params):
+        where = outdir / member
+        if (where / CHECKPOINT_NAME).is_file():
+            results.append(restart_run(where, t_end=t_end, progress=progress))
+        else:
+            results.append(_build_and_run(spec, p, where, progress))
+    report.analyze_sweep(outdir)
+    return results
+
+
+# ---------------------------------------------------------------------------------------------
+# Small helpers
+
+
+def _dtype(name: str):
+    """The JAX dtype for ``name``; float64 needs jax_enable_x64 switched on beforehand."""
+    if name not in registry.DTYPES:
+        raise ConfigError(f"invalid dtype = {name!r}: allowed {' or '.join(registry.DTYPES)}")
+    if name == "float64" and not jax.config.read("jax_enable_x64"):
+        raise ConfigError(
+            "invalid dtype = 'float64': allowed only after "
+            "jax.config.update('jax_enable_x64', True) (the CLI does this)"
+        )
+    return jnp.float64 if name == "float64" else jnp.float32
+
+
+def _refuse_existing(outdir: Path) -> None:
+    """Refuse to start a new run in a directory that already holds one."""
+    names = (CHECKPOINT_NAME, RUN_INFO_NAME, SWEEP_INFO_NAME, "series.csv")
+    if list_snapshots(outdir) or any((outdir / name).exists() for name in names):
+        raise OutputError(
+            f"invalid out = '{outdir}': allowed a new or empty directory "
+            "(it holds a run; continue it with --restart or choose another --out)"
+        )
+
+
+def _jsonable(params: Mapping[str, Any]) -> dict[str, Any]:
+    """Parameters with tuples as lists (what JSON gives back), so runs and restarts agree."""
+    return {k: list(v) if isinstance(v, tuple) else v for k, v in params.items()}
+
+
+def _write_json(path: Path, value) -> None:
+    atomic_write_bytes(path, (json.dumps(value, indent=1, sort_keys=True) + "\n").encode())
+
+
+def _read_json(path: Path):
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError) as err:
+        raise OutputError(f"{path}: unreadable ({err}); not a jaxsph output directory") from None
+
+
+def _write_run_info(outdir: Path, scene: str, params, *, status: str, result=None, message=None):
+    info = {"scene": scene, "parameters": params, "version": __version__, "status": status}
+    if result is not None:
+        info.update(n=result.n, steps=result.steps, time=result.time, wall_s=result.wall_s)
+    if message is not None:
+        info["message"] = message
+    _write_json(outdir / RUN_INFO_NAME, info)
+
+
+__all__ = [
+    "CHECKPOINT_NAME",
+    "advance_with_retry",
+    "OutputError",
+    "RunResult",
+    "capacity",
+    "output_times",
+    "read_checkpoint_meta",
+    "regrown",
+    "restart",
+    "restart_run",
+    "restore",
+    "run",
+    "run_scene",
+    "snapshot_parameters",
+]

@@ -1,0 +1,135 @@
+"""Spinodal-decomposition scenes (physics sheet §9, §10; paper Sec. III B).
+
+A homogeneous fluid at rho0 = 0.5 on a glass, quenched to T0: u_i = k T0 - a rho_i with the SPH
+density (``setup(..., T=T0)``), so every particle starts exactly at T0 (sheet open point 6).
+
+- ``spinodal``: one quench (T0 = 0.8, thermostat on; ``thermostat=false`` for the nt run).
+- ``default``: the embedded 2D default of ``jaxsph run`` (a few minutes on two CPU cores).
+- ``quench-sweep``: ``spinodal`` for each of ``T0s``, one member after another, each in its
+  own subdirectory ``T0_0.80/``.
+- ``nucleation``: T0 = 1.1, just below T_c = 32/27 (droplets nucleate).
+
+3D defaults are the paper's (N = 1e5, n_ngb = 250, dt_max = 1e-4: GPU scale); 2D defaults are
+a resolution that runs on a laptop with the adaptive timestep (dt_max = 2e-3; after demixing the
+Eq. 13 Courant criterion binds at dt ~ 7e-4).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from jaxsph.scenes.registry import Scene, SceneSetup, particle_mass, register, split
+
+#: The paper's quench temperatures (Table II).
+PAPER_T0S = (0.6, 0.7, 0.75, 0.8, 0.85, 0.9, 0.95, 1.0, 1.05, 1.1)
+
+_SIZES = {
+    2: {"n": 2000, "n_ngb": 30.0, "dt_max": 2e-3},
+    3: {"n": 100_000, "n_ngb": 250.0, "dt_max": 1e-4},
+}
+
+#: The embedded default: 2D, thermostat, sized for about 3 minutes on two CPU cores.
+DEFAULT_RUN = {**_SIZES[2], "t_end": 3.0, "out_every": 0.05}
+
+
+def _defaults(dim: int, **changes) -> dict[str, Any]:
+    base = {
+        **_SIZES[dim],
+        "rho0": 0.5,
+        "T0": 0.8,
+        "thermostat": True,
+        "kappa": 0.01,
+        "alpha": 1.0,
+        "t_end": 20.0,
+        "out_every": 0.1 if dim == 2 else 0.2,
+        "seed": 0,
+        "dtype": "float64",
+    }
+    return {**base, **changes}
+
+
+def build(name: str, params: dict[str, Any]) -> SceneSetup:
+    """The quenched homogeneous start for resolved ``params``."""
+    from jaxsph.scenes.glass import glass  # jax-md import deferred: `jaxsph scenes` stays fast
+
+    cfg, p = split(params)
+    pos = glass(cfg.dim, p["n"], cfg.n_ngb, p["seed"], box=cfg.box)
+    return SceneSetup(
+        name=name,
+        config=cfg,
+        pos=pos,
+        mass=particle_mass(p["rho0"], cfg.box, cfg.dim, p["n"]),
+        u=None,
+        T=cfg.T0,
+        t_end=p["t_end"],
+        out_every=p["out_every"],
+        dtype=p["dtype"],
+        seed=p["seed"],
+        parameters=dict(params),
+    )
+
+
+def member_dir(T0: float) -> str:
+    """Subdirectory of one sweep member: ``T0_0.80`` (more digits only when needed)."""
+    text = f"{T0:.2f}"
+    return f"T0_{text if float(text) == T0 else repr(float(T0))}"
+
+
+def sweep_members(params: dict[str, Any]) -> list[tuple[str, dict[str, Any]]]:
+    """(subdirectory, parameters) of each quench-sweep member, in the order of ``T0s``."""
+    members = [(member_dir(T0), {**params, "T0": T0}) for T0 in params["T0s"]]
+    names = [m for m, _ in members]
+    if len(set(names)) != len(names):
+        from jaxsph.config import ConfigError
+
+        raise ConfigError(f"invalid T0s = {params['T0s']!r}: allowed distinct temperatures")
+    return members
+
+
+SPINODAL = register(
+    Scene(
+        name="spinodal",
+        summary=(
+            "quench of rho0 = 0.5 to T0 = 0.8 with thermostat (thermostat=false for nt); "
+            "3D default is the paper's N = 1e5 (GPU scale), dim=2 runs on a laptop"
+        ),
+        defaults=_defaults,
+        build=lambda params: build("spinodal", params),
+    )
+)
+
+DEFAULT = register(
+    Scene(
+        name="default",
+        summary=(
+            "what `jaxsph run` runs: 2D spinodal at T0 = 0.8 with thermostat, N = 2000, "
+            "n_ngb = 30, to t = 3 (about 3 min on 2 CPU cores)"
+        ),
+        defaults=lambda dim: _defaults(dim, **(DEFAULT_RUN if dim == 2 else {})),
+        build=lambda params: build("default", params),
+        default_dim=2,
+    )
+)
+
+QUENCH_SWEEP = register(
+    Scene(
+        name="quench-sweep",
+        summary=(
+            "spinodal for each T0 in T0s (default the paper's 0.6 ... 1.1), run one after "
+            "another, each in OUT/T0_0.80/ ..."
+        ),
+        defaults=lambda dim: _defaults(dim, T0s=PAPER_T0S),
+        build=lambda params: build("quench-sweep", params),
+        keys={"T0s": "floats"},
+        members=sweep_members,
+    )
+)
+
+NUCLEATION = register(
+    Scene(
+        name="nucleation",
+        summary="spinodal set-up at T0 = 1.1, just below T_c: droplets nucleate (run to t = 50)",
+        defaults=lambda dim: _defaults(dim, T0=1.1, t_end=50.0),
+        build=lambda params: build("nucleation", params),
+    )
+)

@@ -1,0 +1,144 @@
+"""``jaxsph run --restart DIR`` continues a run bitwise; bad checkpoints are refused."""
+
+import math
+import os
+import shutil
+
+import h5py
+import jax
+import numpy as np
+import pytest
+
+from jaxsph import errors, integrate, run, scenes
+from jaxsph.cli import main
+from jaxsph.errors import SimulationError
+from jaxsph.io import list_snapshots, read_series, read_snapshot
+
+FIELDS = ("pos", "vel", "ids", "mass", "u", "rho", "h", "T", "P")
+TINY = {"dim": 2, "n": 400, "n_ngb": 20, "dt_max": 1e-3, "out_every": 2e-3}
+
+
+def sets(**changes):
+    out = []
+    for key, value in {**TINY, **changes}.items():
+        out += ["--set", f"{key}={value}"]
+    return out
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _caches(request):
+    """Glasses and compiled steps are cached across test sessions in pytest's cache dir."""
+    if jax.config.jax_compilation_cache_dir is None:
+        jax.config.update("jax_compilation_cache_dir", str(request.config.cache.mkdir("xla")))
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+    old = os.environ.get("JAXSPH_CACHE_DIR")
+    os.environ["JAXSPH_CACHE_DIR"] = str(request.config.cache.mkdir("jaxsph-glass"))
+    yield
+    if old is None:
+        os.environ.pop("JAXSPH_CACHE_DIR")
+    else:
+        os.environ["JAXSPH_CACHE_DIR"] = old
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    """(uninterrupted 4 outputs, 2 outputs then restarted to 4): the two output directories."""
+    root = tmp_path_factory.mktemp("restart")
+    whole, halves = root / "whole", root / "halves"
+    assert main(["run", "spinodal", *sets(t_end=8e-3), "--out", str(whole), "--quiet"]) == 0
+    assert main(["run", "spinodal", *sets(t_end=4e-3), "--out", str(halves), "--quiet"]) == 0
+    shutil.copytree(halves, root / "first-half")
+    # a run killed after output 2 may have written a series row and a snapshot past it
+    with (halves / "series.csv").open("a") as f:
+        f.write(",".join(["9e-3", "9", *["0.5"] * 15]) + "\n")
+    shutil.copy(halves / "snapshot_0002.hdf5", halves / "snapshot_0007.hdf5")
+    assert main(["run", "--restart", str(halves), "--set", "t_end=8e-3", "--quiet"]) == 0
+    return whole, halves, root / "first-half"
+
+
+def test_restart_gives_the_bitwise_same_state(runs):
+    whole, halves, _ = runs
+    assert [p.name for p in list_snapshots(halves)] == [p.name for p in list_snapshots(whole)]
+    for index in (3, 4):
+        a = read_snapshot(whole / f"snapshot_{index:04d}.hdf5")
+        b = read_snapshot(halves / f"snapshot_{index:04d}.hdf5")
+        assert a.time == b.time
+        for field in FIELDS:
+            assert np.array_equal(getattr(a, field), getattr(b, field)), field
+
+
+def test_restart_truncates_the_series_to_the_checkpoint(runs):
+    whole, halves, _ = runs
+    a, b = read_series(whole / "series.csv"), read_series(halves / "series.csv")
+    np.testing.assert_array_equal(b["step"], [0, 2, 4, 6, 8])
+    for column in a:
+        np.testing.assert_array_equal(a[column], b[column])
+
+
+def test_restart_refuses_other_keys_and_a_scene(runs, capsys):
+    _, _, first = runs
+    assert main(["run", "--restart", str(first), "--set", "n=500"]) == 2
+    line = capsys.readouterr().err.strip()
+    assert "n=500" in line and "only t_end" in line and len(line.splitlines()) == 1
+    assert main(["run", "spinodal", "--restart", str(first)]) == 2
+    assert "with --restart" in capsys.readouterr().err
+    assert main(["run", "--restart", str(first), "--set", "t_end=1e-3"]) == 2
+    assert "checkpoint time" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("damage", ["missing", "truncated", "foreign", "not-hdf5"])
+def test_restart_refuses_a_bad_checkpoint(damage, runs, tmp_path, capsys):
+    _, _, first = runs
+    where = tmp_path / "run"
+    shutil.copytree(first, where)
+    path = where / "checkpoint.hdf5"
+    if damage == "missing":
+        path.unlink()
+    elif damage == "truncated":
+        data = path.read_bytes()
+        path.write_bytes(data[: len(data) // 3])
+    elif damage == "foreign":
+        shutil.copy(where / "snapshot_0000.hdf5", path)
+    else:
+        path.write_text("hello\n")
+    assert main(["run", "--restart", str(where), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "checkpoint.hdf5" in err, err
+
+
+def test_checkpoint_holds_carry_key_spec_and_config(runs):
+    _, halves, _ = runs
+    with h5py.File(halves / "checkpoint.hdf5", "r") as f:
+        assert int(f.attrs["step"]) == 8
+        np.testing.assert_array_equal(f["key"][()], [0, 0])  # PRNGKey(seed = 0)
+        assert '"k_max"' in f.attrs["capacity"] and '"kappa": 0.01' in f.attrs["config"]
+        paths = [f["state"][name].attrs["path"] for name in f["state"]]
+    assert any(".nbrs.idx" in p for p in paths) and any(".status.code" in p for p in paths)
+
+
+def test_a_failed_h_solve_is_redone_with_larger_lists(monkeypatch):
+    """The driver's workaround for a neighbour overflow hidden behind an h-solve failure."""
+    scene = scenes.get_scene("spinodal")
+    data = scene.build(scenes.resolve(scene, {**TINY, "t_end": 4e-3}))
+    sim, carry = integrate.setup(data.config, data.pos, data.mass, T=data.T)
+    calls = []
+
+    def fake_advance(sim, carry, target, code=errors.H_SOLVE):
+        calls.append(sim.spec)
+        if len(calls) == 1:
+            raise SimulationError("h", code=code, step=1, time=0.0, count=1, particles=[0])
+        return sim, carry
+
+    monkeypatch.setattr(run, "advance", fake_advance)
+    new_sim, new_carry = run.advance_with_retry(sim, carry, 2e-3)
+    assert calls[0] == sim.spec and calls[1] == new_sim.spec
+    assert new_sim.spec.k_max == math.ceil(1.25 * sim.spec.k_max)
+    assert new_sim.spec.extra_capacity >= 16 and new_sim.spec.r_list == sim.spec.r_list
+    assert new_carry.nbrs.idx.shape[1] == new_sim.spec.k_max
+    np.testing.assert_array_equal(new_carry.state.pos, carry.state.pos)
+
+    calls.clear()
+    monkeypatch.setattr(run, "advance", lambda s, c, t: fake_advance(s, c, t, errors.TIMESTEP))
+    with pytest.raises(SimulationError):
+        run.advance_with_retry(sim, carry, 2e-3)
+    assert len(calls) == 1  # other failures are not retried
