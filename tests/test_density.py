@@ -77,3 +77,18 @@ def test_bias_correction_3d():
     expect = raw - density.bias_epsilon(50.0) * s.mass * kernel.w_self(s.h, 3)
     np.testing.assert_allclose(s.rho, expect, rtol=1e-12)
     assert float(jnp.mean(c_on.state.h)) > float(jnp.mean(c_off.state.h))
+
+
+def test_linearised_step_density_matches_exact_summation():
+    # the time step takes rho from one summation at the predicted h plus a linearised Newton
+    # step; it must agree with the exact sum at the final h to the h tolerance (1e-6)
+    from jaxsph import integrate
+
+    cfg = Config(dim=2, n_ngb=30, T0=0.8, thermostat=True, dt_max=5e-4)
+    sim, carry = setup_system(cfg, 20, T=0.8, vel_amp=0.3, jitter=0.3)
+    sim, carry = integrate.advance(sim, carry, 0.02)
+    s, nb = carry.state, carry.nbrs
+    _, r2 = pair_separations(s.pos, nb.idx, 1.0)
+    exact, _ = density.summation(r2, nb.mask, s.mass, nb.idx, s.h, 2)
+    assert int(s.step) == 40
+    np.testing.assert_allclose(np.asarray(s.rho), np.asarray(exact), rtol=1e-6)
