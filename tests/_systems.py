@@ -21,3 +21,11 @@ def setup_system(
         vel = np.random.default_rng(seed + 7).normal(0.0, vel_amp, pos.shape)
         vel -= vel.mean(axis=0)
     return integrate.setup(cfg, pos, rho0 / n, vel=vel, T=T, u=u)
+
+
+def set_args(base: dict, **changes) -> list:
+    """``--set key=value`` command-line arguments for ``base`` updated with ``changes``."""
+    out = []
+    for key, value in {**base, **changes}.items():
+        out += ["--set", f"{key}={value}"]
+    return out

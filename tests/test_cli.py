@@ -2,13 +2,11 @@
 
 import io
 import json
-import os
 import shutil
 import subprocess
 import sys
 
 import h5py
-import jax
 import numpy as np
 import pytest
 
@@ -16,31 +14,15 @@ from jaxsph.cli import ProgressLine, main
 from jaxsph.io import list_snapshots, read_series, read_snapshot
 from jaxsph.run import output_times
 
+from ._systems import set_args
+
 #: Two outputs after t = 0, two steps each (dt_max binds at this size): seconds per run.
 TINY = {"dim": 2, "n": 400, "n_ngb": 20, "dt_max": 1e-3, "out_every": 2e-3, "t_end": 4e-3}
 
 
 def sets(**changes):
     """``--set`` arguments of the tiny size with ``changes``."""
-    out = []
-    for key, value in {**TINY, **changes}.items():
-        out += ["--set", f"{key}={value}"]
-    return out
-
-
-@pytest.fixture(scope="module", autouse=True)
-def _caches(request):
-    """Glasses and compiled steps are cached across test sessions in pytest's cache dir."""
-    if jax.config.jax_compilation_cache_dir is None:
-        jax.config.update("jax_compilation_cache_dir", str(request.config.cache.mkdir("xla")))
-        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
-    old = os.environ.get("JAXSPH_CACHE_DIR")
-    os.environ["JAXSPH_CACHE_DIR"] = str(request.config.cache.mkdir("jaxsph-glass"))
-    yield
-    if old is None:
-        os.environ.pop("JAXSPH_CACHE_DIR")
-    else:
-        os.environ["JAXSPH_CACHE_DIR"] = old
+    return set_args(TINY, **changes)
 
 
 @pytest.fixture(scope="module")

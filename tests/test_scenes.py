@@ -1,8 +1,5 @@
 """Scenes as data: defaults per dimension, overrides, masses and the initial fields."""
 
-import os
-
-import jax
 import numpy as np
 import pytest
 
@@ -13,21 +10,6 @@ from jaxsph.scenes.conduction import step_temperature
 from jaxsph.scenes.spinodal import PAPER_T0S
 
 TINY = {"dim": 2, "n": 400, "n_ngb": 20, "t_end": 4e-3, "out_every": 2e-3, "dt_max": 1e-3}
-
-
-@pytest.fixture(scope="module", autouse=True)
-def _caches(request):
-    """Glasses and compiled steps are cached across test sessions in pytest's cache dir."""
-    if jax.config.jax_compilation_cache_dir is None:
-        jax.config.update("jax_compilation_cache_dir", str(request.config.cache.mkdir("xla")))
-        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
-    old = os.environ.get("JAXSPH_CACHE_DIR")
-    os.environ["JAXSPH_CACHE_DIR"] = str(request.config.cache.mkdir("jaxsph-glass"))
-    yield
-    if old is None:
-        os.environ.pop("JAXSPH_CACHE_DIR")
-    else:
-        os.environ["JAXSPH_CACHE_DIR"] = old
 
 
 def test_every_scene_is_listed_with_default_first():
