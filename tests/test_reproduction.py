@@ -2,31 +2,14 @@
 
 import dataclasses
 import importlib.util
-import os
 from pathlib import Path
 
-import jax
 import numpy as np
 import pytest
 
 from jaxsph import reproduction as rp
 
 ROOT = Path(__file__).resolve().parents[1]
-
-
-@pytest.fixture(autouse=True)
-def _caches(request):
-    """Glasses and compiled steps are cached across test sessions in pytest's cache dir."""
-    if jax.config.jax_compilation_cache_dir is None:
-        jax.config.update("jax_compilation_cache_dir", str(request.config.cache.mkdir("xla")))
-        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
-    old = os.environ.get("JAXSPH_CACHE_DIR")
-    os.environ["JAXSPH_CACHE_DIR"] = str(request.config.cache.mkdir("jaxsph-glass"))
-    yield
-    if old is None:
-        os.environ.pop("JAXSPH_CACHE_DIR")
-    else:
-        os.environ["JAXSPH_CACHE_DIR"] = old
 
 
 # --- synthetic series with known markers and exponents ------------------------------------------
