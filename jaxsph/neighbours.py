@@ -139,36 +139,42 @@ class NeighbourBuilder:
 
     def compact(self, big: partition.NeighborList, pos, h) -> Neighbours:
         """Neighbours from an existing jax-md list ``big`` built at ``pos`` (host side)."""
-        idx, mask, count = _compact_jit(big.idx, pos, h, self.spec)
         zero = jnp.zeros((), jnp.int32)
-        return Neighbours(
-            idx=idx,
-            mask=mask,
-            h_ref=h,
-            ref_pos=pos,
-            big=big,
-            n_rebuilds=zero,
-            max_count=count.astype(jnp.int32),
-            overflow=jnp.asarray(count > self.spec.k_max) | big.did_buffer_overflow.astype(bool),
-            cutoff_short=jnp.asarray(jnp.max(h) * (1 + self.spec.margin) > self.spec.r_list),
+        no = jnp.zeros((), bool)
+        return self._packed(
+            big, pos, h, _compact_jit(big.idx, pos, h, self.spec), zero, zero, no, no
         )
 
     def rebuild(self, nbrs: Neighbours, pos, h) -> Neighbours:
-        """Rebuild both lists at ``pos`` (jit-safe)."""
-        spec = self.spec
-        forced = nbrs.big.set(reference_position=pos + 0.5 * spec.box)
+        """Rebuild both lists at ``pos`` (jit-safe); statistics and trouble flags accumulate."""
+        forced = nbrs.big.set(reference_position=pos + 0.5 * self.spec.box)
         big = self.fn.update(pos, forced)
-        idx, mask, count = _compact(big.idx, pos, h, spec)
+        packed = _compact(big.idx, pos, h, self.spec)
+        return self._packed(
+            big,
+            pos,
+            h,
+            packed,
+            nbrs.n_rebuilds + 1,
+            nbrs.max_count,
+            nbrs.overflow,
+            nbrs.cutoff_short,
+        )
+
+    def _packed(self, big, pos, h, packed, n_rebuilds, max_count, overflow, short) -> Neighbours:
+        """The :class:`Neighbours` record of a compacted list, merged with earlier flags."""
+        spec = self.spec
+        idx, mask, count = packed
         return Neighbours(
             idx=idx,
             mask=mask,
             h_ref=h,
             ref_pos=pos,
             big=big,
-            n_rebuilds=nbrs.n_rebuilds + 1,
-            max_count=jnp.maximum(nbrs.max_count, count.astype(jnp.int32)),
-            overflow=nbrs.overflow | (count > spec.k_max) | big.did_buffer_overflow.astype(bool),
-            cutoff_short=nbrs.cutoff_short | (jnp.max(h) * (1 + spec.margin) > spec.r_list),
+            n_rebuilds=n_rebuilds,
+            max_count=jnp.maximum(max_count, count.astype(jnp.int32)),
+            overflow=overflow | (count > spec.k_max) | big.did_buffer_overflow.astype(bool),
+            cutoff_short=short | (jnp.max(h) * (1 + spec.margin) > spec.r_list),
         )
 
     def update(self, nbrs: Neighbours, pos, h) -> Neighbours:
