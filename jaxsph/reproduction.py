@@ -683,6 +683,9 @@ def analyse_spinodal(res: dict[str, Any]) -> dict[str, Any]:
     a["energy_balance_T"] = energy_balance_temperature(a["u_mean0"])
     n_liq, n_tot = np.asarray(res["n_liq"]), np.asarray(res["n_liq"]) + np.asarray(res["n_vap"])
     a["liquid_fraction_end"] = float(n_liq[-1] / max(1.0, n_tot[-1]))
+    frac_late = n_liq[late] / np.maximum(1.0, n_tot[late])
+    a["late_liquid_fraction_drift"] = float(frac_late[-1] - frac_late[0])
+    a.update(phase_balance(a, res.get("rho0", 0.5)) if demixed else {})
     a["n_clusters_end"] = int(res["n_clusters"][-1])
     first_liq = np.flatnonzero(n_liq >= 0.02 * n_tot)
     a["n_clusters_early"] = int(res["n_clusters"][first_liq[0]]) if first_liq.size else 0
@@ -723,6 +726,33 @@ def analyse_spinodal(res: dict[str, Any]) -> dict[str, Any]:
         except ValueError:
             pass
     return a
+
+
+def phase_balance(a: dict[str, Any], rho0: float = 0.5) -> dict[str, float]:
+    """Late phase split against the lever rule, and the pressures of both phases.
+
+    - ``late_liquid_fraction``: liquid particle (= mass) fraction at the end of the run;
+      ``lever_liquid_fraction``: the lever-rule value at T0 (sheet §6);
+    - ``split_rho_vap``: the vapour density that volume conservation forces at the measured
+      split and liquid density (:func:`~jaxsph.analysis.thermo.vapour_density_from_fraction`);
+    - ``late_P_liq``, ``late_P_vap``: EOS pressures of the late median densities at the late
+      phase temperatures, against ``P_sat`` at T0.
+    Equal phase pressures above P_sat with a split short of the lever rule mean mechanical but
+    not chemical (Maxwell) equilibrium: the vapour density is then set by the split.
+    """
+    T0 = a["T0"]
+    out = {"late_liquid_fraction": a["liquid_fraction_end"]}
+    if T0 >= T_C:
+        return out
+    rho_v, rho_l, P_sat = _thermo.binodal(T0)
+    out["lever_liquid_fraction"] = _thermo.lever_rule(rho0, T0)[1]
+    out["P_sat"] = float(P_sat)
+    out["split_rho_vap"] = float(
+        _thermo.vapour_density_from_fraction(rho0, a["liquid_fraction_end"], a["late_rho_med_liq"])
+    )
+    for ph in ("liq", "vap"):
+        out[f"late_P_{ph}"] = float(_thermo.pressure(a[f"late_rho_med_{ph}"], a[f"late_T_{ph}"]))
+    return out
 
 
 def bulk_phases(pos, rho, T, n_ngb, mass, dim=2, box=1.0, rho_t=RHO_C):
@@ -988,6 +1018,29 @@ def main_rows(
                     + _bulk_note(a["bulk"]),
                 ]
             )
+            if "split_rho_vap" in a:
+                rows.append(
+                    [
+                        "T0=0.8 with thermostat: liquid mass fraction at t_end",
+                        f"{fmt(a['lever_liquid_fraction'], 3)} (lever rule at 0.8)",
+                        fmt(a["late_liquid_fraction"], 3),
+                        diff(a["late_liquid_fraction"], a["lever_liquid_fraction"]),
+                        "volume conservation at this split and the late ρ_liq forces ρ_vap = "
+                        f"{fmt(a['split_rho_vap'], 4)}; change over the late window "
+                        f"{a['late_liquid_fraction_drift']:+.4f}",
+                    ]
+                )
+                rows.append(
+                    [
+                        "T0=0.8 with thermostat: late P_liq / P_vap (EOS at the medians)",
+                        f"{fmt(a['P_sat'], 4)} (P_sat at 0.8) for both",
+                        f"{fmt(a['late_P_liq'], 4)} / {fmt(a['late_P_vap'], 4)}",
+                        diff(a["late_P_liq"], a["P_sat"])
+                        + " / "
+                        + diff(a["late_P_vap"], a["P_sat"]),
+                        "equal pressures above P_sat: mechanical, not chemical, equilibrium",
+                    ]
+                )
         else:
             rows.append(
                 [
@@ -1579,11 +1632,12 @@ MISMATCH_REASONS = (
     ),
     (
         "ρ_",
-        "late phase medians include interface particles (a large fraction in 2D with "
-        "N = 2000 and a wide vapour kernel), the phases are not at T0 (the thermostat fixes "
-        "only the mean), and at t_end the vapour is still condensing (its median is still "
-        "falling and the bulk vapour pressure is above P_sat, see the note); a longer run "
-        "with more particles per phase (`large`, t = 20) is needed",
+        "the phase split freezes soon after t_ξ: the liquid mass fraction stays short of the "
+        "lever rule (see the row), so volume conservation holds the vapour dense, and both "
+        "phases sit at one common pressure above P_sat (mechanical but not Maxwell "
+        "equilibrium); in our 2D runs neither a longer run, nor N = 4000, nor N_ngb = 48 "
+        "moves the split (`benchmarks/phase_density_convergence.py`), so the 3D `large` scale "
+        "is the test of whether the paper's kernel and resolution reach the binodal",
     ),
     (
         "late mean T",
@@ -1642,6 +1696,18 @@ def _discussion(conduction, analyses, scale, rows=()) -> list[str]:
             f"vapour {a['late_rho_med_vap']:.4f} against the binodal 1.457 / 0.0717; the phase "
             f"temperatures are {fmt(a['late_T_liq'])} / {fmt(a['late_T_vap'])}, not T0 — the "
             "thermostat fixes only the mean."
+        )
+    if a is not None and "split_rho_vap" in a:
+        out.append(
+            f"- Phase split (T0 = 0.8, thermostat): {100 * a['late_liquid_fraction']:.1f}% of "
+            f"the particles are liquid at t_end against {100 * a['lever_liquid_fraction']:.1f}% "
+            "by the lever rule. At that split and the late ρ_liq, volume conservation gives "
+            f"ρ_vap = {a['split_rho_vap']:.4f} (measured median {a['late_rho_med_vap']:.4f}): "
+            "the vapour density follows from how much mass stayed in the vapour, not from "
+            "ongoing condensation (the liquid fraction changed by "
+            f"{a['late_liquid_fraction_drift']:+.4f} over t ≥ {fmt(a['late_t_from'])}). "
+            f"Pressures at the medians: liquid {a['late_P_liq']:.4f}, vapour "
+            f"{a['late_P_vap']:.4f}, P_sat {a['P_sat']:.4f}."
         )
     c = analyses.get("sd_T1.10_wt")
     if c is not None and not np.isfinite(c["t_D"]) and scale is not None and scale.name != "large":

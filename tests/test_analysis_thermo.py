@@ -15,6 +15,7 @@ from jaxsph.analysis import (
     spinodal_curve,
     spinodal_densities,
     thermo,
+    vapour_density_from_fraction,
 )
 
 # Sheet §6 table: T, rho_vap, rho_liq, P_sat, rho_spin_low, rho_spin_high (6 decimals).
@@ -154,6 +155,17 @@ def test_lever_rule_outside_binodal_is_single_phase():
     # Below rho_v(0.8) = 0.0717 all vapour, above rho_l(0.8) = 1.457 all liquid (exact clip).
     assert lever_rule(0.05, 0.8) == (0.0, 0.0)
     assert lever_rule(1.5, 0.8) == (1.0, 1.0)
+
+
+def test_vapour_density_from_fraction_inverts_the_lever_rule():
+    # At the lever-rule mass fraction and the binodal liquid density, volume conservation must
+    # give back the binodal vapour density (both are exact algebra on the same binodal: 1e-10).
+    T = TABLE[:-1, 0]
+    rho_v, rho_l, _ = binodal(T)
+    _, x = lever_rule(0.5, T)
+    np.testing.assert_allclose(vapour_density_from_fraction(0.5, x, rho_l), rho_v, rtol=1e-10)
+    # A hand case: half the mass in a liquid at rho 1.5 leaves 0.5/(2 - 1/3) = 0.3 for the vapour.
+    assert vapour_density_from_fraction(0.5, 0.5, 1.5) == pytest.approx(0.3, rel=1e-14)
 
 
 @pytest.mark.parametrize(("t", "expected"), [(1.0, 0.99392), (5.0, 0.93415), (20.0, 0.90066)])

@@ -120,6 +120,23 @@ def test_energy_balance_matches_sheet():
     assert rp.energy_balance_temperature(-0.2) == pytest.approx(1.108, abs=1e-3)
 
 
+def test_phase_balance_at_coexistence():
+    # A run that ended on the binodal at the lever-rule split: the split must force the binodal
+    # vapour density and both phase pressures must equal P_sat (exact algebra: 1e-9).
+    rho_v, rho_l, p_sat = rp._thermo.binodal(0.8)
+    x = rp._thermo.lever_rule(0.5, 0.8)[1]
+    a = {"T0": 0.8, "liquid_fraction_end": x, "late_rho_med_liq": rho_l}
+    a.update(late_rho_med_vap=rho_v, late_T_liq=0.8, late_T_vap=0.8)
+    b = rp.phase_balance(a)
+    assert b["lever_liquid_fraction"] == pytest.approx(x, rel=1e-12)
+    assert b["split_rho_vap"] == pytest.approx(rho_v, rel=1e-9)
+    assert b["late_P_liq"] == pytest.approx(p_sat, rel=1e-9)
+    assert b["late_P_vap"] == pytest.approx(p_sat, rel=1e-9)
+    # 82% liquid at the binodal liquid density (what our 2D runs freeze at) forces rho_v = 0.127.
+    a["liquid_fraction_end"] = 0.82
+    assert rp.phase_balance(a)["split_rho_vap"] == pytest.approx(0.18 / (2 - 0.82 / rho_l))
+
+
 def test_report_from_synthetic_series(tmp_path):
     results = {}
     for n in (500, 2000):

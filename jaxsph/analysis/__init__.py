@@ -34,3 +34,4 @@ from .thermo import lever_rule as lever_rule
 from .thermo import pressure as pressure
 from .thermo import spinodal_curve as spinodal_curve
 from .thermo import spinodal_densities as spinodal_densities
+from .thermo import vapour_density_from_fraction as vapour_density_from_fraction

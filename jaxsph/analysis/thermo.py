@@ -194,6 +194,21 @@ def lever_rule(rho0, T, a=2.0, b=0.5, k_B=1.0):
     return phi, x
 
 
+def vapour_density_from_fraction(rho0, x_liq, rho_liq):
+    """Vapour density implied by volume conservation at a given phase split.
+
+    With liquid mass fraction ``x_liq`` at density ``rho_liq`` and mean density ``rho0`` (all
+    masses equal, interfaces neglected), 1/rho0 = x/rho_l + (1 - x)/rho_v, so
+
+        rho_v = (1 - x) / (1/rho0 - x/rho_l).
+
+    At the lever-rule fraction and the binodal liquid density this returns the binodal vapour
+    density; with the fraction measured in a run it says which vapour density that split forces.
+    """
+    x = np.asarray(x_liq, dtype=np.float64)
+    return (1.0 - x) / (1.0 / np.asarray(rho0, np.float64) - x / np.asarray(rho_liq, np.float64))
+
+
 def conduction_profile(x, t, T_l=0.8, T_r=1.0, chi=1.0 / 150.0, n_images=5):
     """Periodic two-interface conduction solution T(x, t) with images |n| <= n_images (§8).
 
