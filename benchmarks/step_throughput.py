@@ -1,6 +1,7 @@
 """Full-physics step throughput on a 3D spinodal box (issue #2 benchmark).
 
     python benchmarks/step_throughput.py [--n-side 27] [--n-ngb 64] [--steps 200] [--dtype float32]
+        [--blocks 3]
 
 Prints particle-steps/s, pair interactions/s per pass, compile time, neighbour rebuilds per
 100 steps and peak memory (host RSS; device memory stats where the backend reports them).
@@ -23,6 +24,7 @@ def main(argv=None):
     ap.add_argument("--n-ngb", type=float, default=64.0)
     ap.add_argument("--steps", type=int, default=200)
     ap.add_argument("--dtype", choices=["float32", "float64"], default="float32")
+    ap.add_argument("--blocks", type=int, default=3, help="Config.neighbour_blocks")
     args = ap.parse_args(argv)
     if args.dtype == "float64":
         jax.config.update("jax_enable_x64", True)
@@ -33,7 +35,7 @@ def main(argv=None):
     dtype = jnp.float32 if args.dtype == "float32" else jnp.float64
     pos = lattice(args.n_side, 3, jitter=0.1, seed=0)
     n = len(pos)
-    cfg = Config(dim=3, n_ngb=args.n_ngb, T0=0.8, thermostat=True)
+    cfg = Config(dim=3, n_ngb=args.n_ngb, T0=0.8, thermostat=True, neighbour_blocks=args.blocks)
     t0 = time.perf_counter()
     sim, carry = integrate.setup(cfg, pos, 0.5 / n, T=0.8, dtype=dtype)
     t_setup = time.perf_counter() - t0
@@ -52,7 +54,7 @@ def main(argv=None):
     steps = int(out.state.step) - int(warm.state.step)
     if int(out.status.code) or bool(out.nbrs.overflow) or bool(out.nbrs.cutoff_short):
         print("warning: the timed chunk did not run cleanly", out.status, out.nbrs.overflow)
-    pairs = float(jnp.sum(out.nbrs.mask))
+    pairs = sum(float(jnp.sum(b.mask)) for b in out.nbrs.pairs.blocks)
     # density summations per step (1 when linearised) plus the force pass
     passes = (1 if cfg.h_linearised else cfg.h_iters + 1) + 1
     step_s = wall / steps
@@ -60,8 +62,10 @@ def main(argv=None):
     dev = jax.devices()[0]
     mem = dev.memory_stats() or {}
     print(f"device            {dev.platform} ({dev.device_kind}), dtype {args.dtype}")
-    print(f"particles         {n}, n_ngb {args.n_ngb:g}, list width k_max {sim.spec.k_max}")
+    layout = " + ".join(f"{r}x{k}" for r, k in sim.spec.layout(n))
+    print(f"particles         {n}, n_ngb {args.n_ngb:g}, row blocks {layout}")
     print(f"listed pairs      {pairs:.0f} ({pairs / n:.1f} per particle)")
+    print(f"list slots        {sim.spec.slots(n) / n:.1f} per particle")
     print(
         f"setup             {t_setup:.2f} s; compile + first {args.steps} steps {t_compile:.2f} s"
     )

@@ -12,12 +12,13 @@ from __future__ import annotations
 import jax.numpy as jnp
 
 
-def pair_conductivity(kappa, idx):
-    """kappa_i + kappa_j for scalar or per-particle kappa ([N, 1] or [N, K])."""
+def pair_conductivity(kappa, idx, rows=None):
+    """kappa_i + kappa_j for scalar or per-particle kappa (scalar or [N_rows, K]);
+    ``rows``: the particles of the rows of ``idx`` (None for all in order)."""
     kappa = jnp.asarray(kappa)
     if kappa.ndim == 0:
         return 2.0 * kappa
-    return kappa[:, None] + kappa[idx]
+    return (kappa if rows is None else kappa[rows])[:, None] + kappa[idx]
 
 
 def conduction_rate(kappa_ij, T_i, T_j, inv_rho_i, inv_rho_j, mj, fbar):

@@ -74,6 +74,10 @@ class Config:
     - ``h_margin`` (0.04): relative growth of h allowed between neighbour rebuilds.
     - ``skin`` (0.1): neighbour-list skin as a fraction of the mean smoothing length.
     - ``capacity_multiplier`` (1.15): neighbour capacity over the measured maximum.
+    - ``neighbour_blocks`` (3): at most this many row blocks of different widths in the
+      neighbour list, particles sorted by neighbour count (a liquid and its vapour differ by a
+      factor of up to 30); 1 pads every row to the largest count. See
+      :mod:`jaxsph.neighbours` for the planning rule.
     """
 
     dim: int = 3
@@ -106,6 +110,7 @@ class Config:
     h_margin: float = 0.04
     skin: float = 0.1
     capacity_multiplier: float = 1.15
+    neighbour_blocks: int = 3
 
     def replace(self, **changes) -> Config:
         """A copy with ``changes`` applied (the dataclass is frozen)."""
@@ -150,7 +155,7 @@ class Config:
         _check(
             self.capacity_multiplier >= 1, "capacity_multiplier", self.capacity_multiplier, ">= 1"
         )
-        for k in ("h_iters", "h_extra_iters", "h_init_iters"):
+        for k in ("h_iters", "h_extra_iters", "h_init_iters", "neighbour_blocks"):
             _check(getattr(self, k) >= 1, k, getattr(self, k), ">= 1 (an integer)")
         return self
 

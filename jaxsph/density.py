@@ -15,7 +15,7 @@ import jax
 import jax.numpy as jnp
 
 from . import kernel
-from .neighbours import pair_separations
+from .neighbours import PairList, map_blocks, pair_separations, row_values
 
 #: Dehnen & Aly (2012) C4 bias fit eps(N) = EPS_100 (N/100)^-ALPHA (sheet §2, 3D only).
 BIAS_EPS_100 = 0.01342
@@ -36,14 +36,15 @@ def bias_epsilon(n_ngb):
     return BIAS_EPS_100 * (n_ngb / 100.0) ** (-BIAS_ALPHA)
 
 
-def summation(r2, mask, mass, idx, h, dim):
-    """Raw rho_i and d rho_i / d h_i at fixed h (self term included)."""
+def summation(r2, mask, mass, idx, h, dim, rows=None):
+    """Raw rho_i and d rho_i / d h_i at fixed h (self term included) for the rows of ``idx``
+    (``rows``: their particles, None for all in order)."""
     r = jnp.sqrt(jnp.where(mask, r2, 0.0))
-    hi = h[:, None]
+    hi, mi = row_values(h, rows), row_values(mass, rows)
     mj = jnp.where(mask, mass[idx], 0.0)
-    w, dwdh = kernel.w_and_dw_dh(r, hi, dim)
-    rho = mass * kernel.w_self(h, dim) + jnp.sum(mj * w, axis=1)
-    drho = mass * kernel.dw_dh(0.0, h, dim) + jnp.sum(mj * dwdh, axis=1)
+    w, dwdh = kernel.w_and_dw_dh(r, hi[:, None], dim)
+    rho = mi * kernel.w_self(hi, dim) + jnp.sum(mj * w, axis=1)
+    drho = mi * kernel.dw_dh(0.0, hi, dim) + jnp.sum(mj * dwdh, axis=1)
     return rho, drho
 
 
@@ -68,7 +69,9 @@ def h_tolerance(cfg, dtype) -> float:
 
 
 @functools.partial(jax.jit, static_argnames=("cfg", "iters", "extra_iters", "linearised"))
-def solve_h(pos, mass, h0, idx, mask, box, n_ngb, cfg, h_cap, iters, extra_iters, linearised=False):
+def solve_h(
+    pos, mass, h0, pairs: PairList, box, n_ngb, cfg, h_cap, iters, extra_iters, linearised=False
+):
     """Solve the fixed-kernel-mass condition for every h by bounded Newton steps in log h.
 
     Full mode (``linearised=False``): ``iters`` Newton steps from ``h0``, then, if any particle
@@ -80,18 +83,21 @@ def solve_h(pos, mass, h0, idx, mask, box, n_ngb, cfg, h_cap, iters, extra_iters
     this differs from the summation at the new h by O(g^2), g = ln(V h0^d rho / N m), so it is
     used only when every g^2 < h_tol, else the full mode runs. The reported residual is g^2.
 
-    Each Newton step is clipped to a factor 1.25 and h is capped at ``h_cap`` (the neighbour
-    list's reach). Returns a :class:`DensityResult`.
+    The pairs are summed block by block (``pairs``, a :class:`~jaxsph.neighbours.PairList`);
+    the convergence decisions are global. Each Newton step is clipped to a factor 1.25 and h
+    is capped at ``h_cap`` (the neighbour list's reach). Returns a :class:`DensityResult`.
     """
     dim = pos.shape[1]
-    _, r2 = pair_separations(pos, idx, box)
+    r2s = [pair_separations(pos, b.idx, box, b.rows)[1] for b in pairs.blocks]
     target = n_ngb * jnp.mean(mass) / kernel.volume_factor(dim)
     correct = cfg.use_bias_correction
     tol = h_tolerance(cfg, pos.dtype)
 
     def evaluate(h):
         """(rho, exact d rho/dh for Newton, d rho/dh for f: Gadget-4 leaves the self term out)."""
-        rho, drho = summation(r2, mask, mass, idx, h, dim)
+        rho, drho = map_blocks(
+            lambda b, r2: summation(r2, b.mask, mass, b.idx, h, dim, b.rows), pairs, r2s
+        )
         rho, exact, raw = _corrected(rho, drho, mass, h, dim, n_ngb, correct)
         return rho, exact, (exact if cfg.bias_dh_consistent else raw)
 

@@ -14,7 +14,7 @@ import jax
 import jax.numpy as jnp
 
 from . import conduction, hydro, kernel, viscosity
-from .neighbours import pair_separations
+from .neighbours import PairList, map_blocks, pair_separations, row_values
 
 
 class Rates(NamedTuple):
@@ -43,26 +43,28 @@ class PairGeometry(NamedTuple):
         return 0.5 * (self.F_i + self.F_j)
 
 
-def pair_geometry(pos, mass, h, idx, mask, box) -> PairGeometry:
-    """Separations and kernel-gradient factors F(r, h_i), F(r, h_j) for the listed pairs."""
+def pair_geometry(pos, mass, h, idx, mask, box, rows=None) -> PairGeometry:
+    """Separations and kernel-gradient factors F(r, h_i), F(r, h_j) for the listed pairs
+    (``rows``: the particles of the rows of ``idx``, None for all in order)."""
     dim = pos.shape[1]
-    dxs, r2 = pair_separations(pos, idx, box)
+    dxs, r2 = pair_separations(pos, idx, box, rows)
     ok = mask & (r2 > 0)
     inv_r = jnp.where(ok, jax.lax.rsqrt(jnp.where(ok, r2, 1.0)), 0.0)
     r = r2 * inv_r
     inv_h = 1.0 / h
     mj = jnp.where(mask, mass[idx], 0.0)
-    F_i = jnp.where(mask, kernel.f_grad_inv(r, inv_h[:, None], dim), 0.0)
+    F_i = jnp.where(mask, kernel.f_grad_inv(r, row_values(inv_h, rows)[:, None], dim), 0.0)
     F_j = jnp.where(mask, kernel.f_grad_inv(r, inv_h[idx], dim), 0.0)
     return PairGeometry(dxs, inv_r, mj, F_i, F_j)
 
 
 @jax.jit
-def conduction_pass(geo: PairGeometry, T, rho, idx, kappa):
-    """(du/dt)^cond of paper Eq. 9 on the given pair geometry."""
-    kij = conduction.pair_conductivity(kappa, idx)
+def conduction_pass(geo: PairGeometry, T, rho, idx, kappa, rows=None):
+    """(du/dt)^cond of paper Eq. 9 on the given pair geometry, for the rows of ``idx``."""
+    kij = conduction.pair_conductivity(kappa, idx, rows)
     inv_rho = 1.0 / rho
-    return conduction.conduction_rate(kij, T, T[idx], inv_rho, inv_rho[idx], geo.mj, geo.fbar)
+    T_i, inv_rho_i = row_values(T, rows), row_values(inv_rho, rows)
+    return conduction.conduction_rate(kij, T_i, T[idx], inv_rho_i, inv_rho[idx], geo.mj, geo.fbar)
 
 
 @functools.partial(jax.jit, static_argnames=("use_viscosity", "use_conduction"))
@@ -83,26 +85,32 @@ def hydro_pass(
     *,
     use_viscosity: bool,
     use_conduction: bool,
+    rows=None,
 ) -> Rates:
-    """Accelerations and energy rates of Eqs. 6, 8 (+ Eq. 10, + Eq. 9 when enabled).
+    """Accelerations and energy rates of Eqs. 6, 8 (+ Eq. 10, + Eq. 9 when enabled) for the
+    rows of ``idx`` (``rows``: their particles, None for all particles in order).
 
     The pressure and viscous pair coefficients are added before the reductions, so each
     acceleration component is one sum over the pairs.
     """
-    geo = pair_geometry(pos, mass, h, idx, mask, box)
-    vdotr = sum((vel[:, k][:, None] - vel[:, k][idx]) * geo.dxs[k] for k in range(pos.shape[1]))
+    geo = pair_geometry(pos, mass, h, idx, mask, box, rows)
+    own = functools.partial(row_values, rows=rows)
+    vdotr = sum(
+        (own(vel[:, k])[:, None] - vel[:, k][idx]) * geo.dxs[k] for k in range(pos.shape[1])
+    )
     A = hydro.pressure_factor(f, P, rho)
-    coef = hydro.pair_coefficient(A, A[idx], geo.F_i, geo.F_j)
+    coef = hydro.pair_coefficient(own(A), A[idx], geo.F_i, geo.F_j)
     flux = hydro.velocity_flux(geo.mj, geo.F_i, vdotr)
-    dudt = A * flux
+    dudt = own(A) * flux
 
     w = viscosity.approach_speed(vdotr, geo.inv_r)
-    vsig_ij = viscosity.signal_velocity(c[:, None], c[idx], w)
+    c_i = own(c)
+    vsig_ij = viscosity.signal_velocity(c_i[:, None], c[idx], w)
     interacting = (geo.F_i < 0) | (geo.F_j < 0)  # r < max(h_i, h_j)
-    vsig = jnp.maximum(jnp.max(jnp.where(interacting, vsig_ij, 0.0), axis=1), 2.0 * c)
+    vsig = jnp.maximum(jnp.max(jnp.where(interacting, vsig_ij, 0.0), axis=1), 2.0 * c_i)
 
     if use_viscosity:
-        pi = viscosity.viscous_pi(params.alpha, vsig_ij, w, rho[:, None], rho[idx])
+        pi = viscosity.viscous_pi(params.alpha, vsig_ij, w, own(rho)[:, None], rho[idx])
         coef_v = viscosity.pair_coefficient(pi, geo.fbar)
         dudt = dudt + viscosity.heating(geo.mj, coef_v, vdotr)
         coef = coef + coef_v
@@ -110,7 +118,29 @@ def hydro_pass(
     mc = geo.mj * coef
     acc = jnp.stack([-jnp.sum(mc * d, axis=1) for d in geo.dxs], axis=1)
     if use_conduction:
-        dudt_cond = conduction_pass(geo, T, rho, idx, params.kappa)
+        dudt_cond = conduction_pass(geo, T, rho, idx, params.kappa, rows)
     else:
         dudt_cond = jnp.zeros_like(dudt)
-    return Rates(acc, dudt, dudt_cond, vsig, f * flux)
+    return Rates(acc, dudt, dudt_cond, vsig, own(f) * flux)
+
+
+def all_rates(pairs: PairList, pos, vel, mass, h, rho, f, T, P, c, box, params, **terms) -> Rates:
+    """:func:`hydro_pass` over every row block of ``pairs``, in particle order (``terms``:
+    ``use_viscosity``, ``use_conduction``)."""
+
+    def block(b):
+        return hydro_pass(
+            pos, vel, mass, h, rho, f, T, P, c, b.idx, b.mask, box, params, **terms, rows=b.rows
+        )
+
+    return map_blocks(block, pairs)
+
+
+def all_conduction(pairs: PairList, pos, mass, h, T, rho, box, kappa):
+    """:func:`conduction_pass` (with its pair geometry) over every row block of ``pairs``."""
+
+    def block(b):
+        geo = pair_geometry(pos, mass, h, b.idx, b.mask, box, b.rows)
+        return conduction_pass(geo, T, rho, b.idx, kappa, b.rows)
+
+    return map_blocks(block, pairs)

@@ -25,7 +25,7 @@ import numpy as np
 from . import eos, errors, forces, timestep
 from .config import Config, Params
 from .density import h_tolerance, nominal_h, solve_h
-from .neighbours import NeighbourBuilder, Neighbours, NeighbourSpec, initial_spec
+from .neighbours import NeighbourBuilder, Neighbours, NeighbourSpec, initial_spec, plan_blocks
 from .state import State
 from .thermostat import apply_thermostat
 
@@ -115,8 +115,8 @@ def make_static_step(cfg: Config, builder: NeighbourBuilder):
         dt = _step_size(s, t_target)
         new = s
         if cfg.use_conduction:
-            geo = forces.pair_geometry(s.pos, s.mass, s.h, carry.nbrs.idx, carry.nbrs.mask, box)
-            rate = forces.conduction_pass(geo, s.T, s.rho, carry.nbrs.idx, params.kappa)
+            pairs = carry.nbrs.pairs
+            rate = forces.all_conduction(pairs, s.pos, s.mass, s.h, s.T, s.rho, box, params.kappa)
             new = new._replace(u=s.u + dt * rate, dudt_cond=rate)
         new = new._replace(time=s.time + dt, step=s.step + 1)
         new, dt_i = _finish(new, jnp.zeros_like(s.u), params, cfg)
@@ -149,8 +149,7 @@ def make_dynamic_step(cfg: Config, builder: NeighbourBuilder):
             pos,
             s.mass,
             h_guess,
-            nbrs.idx,
-            nbrs.mask,
+            nbrs.pairs,
             box,
             params.n_ngb,
             cfg,
@@ -165,7 +164,8 @@ def make_dynamic_step(cfg: Config, builder: NeighbourBuilder):
         T = eos.temperature(u_pred, dens.rho, params.a, params.k_B)
         P = eos.pressure(dens.rho, T, params.a, params.b, params.k_B)
         c = eos.sound_speed(dens.rho, T, params.a, params.b, params.k_B)
-        rates = forces.hydro_pass(
+        rates = forces.all_rates(
+            nbrs.pairs,
             pos,
             vel_pred,
             s.mass,
@@ -175,8 +175,6 @@ def make_dynamic_step(cfg: Config, builder: NeighbourBuilder):
             T,
             P,
             c,
-            nbrs.idx,
-            nbrs.mask,
             box,
             params,
             use_viscosity=cfg.use_viscosity,
@@ -255,11 +253,14 @@ class Simulation:
         )
 
     def grown(self, nbrs: Neighbours, state: State) -> Simulation:
-        """A simulation with a larger neighbour spec after ``nbrs`` reported trouble."""
+        """A simulation with a larger neighbour spec after ``nbrs`` reported trouble.
+
+        The row blocks are re-planned from the counts of every rebuild since ``nbrs`` was
+        allocated (:func:`~jaxsph.neighbours.plan_blocks`); the widest block never narrows."""
         spec = self.spec
-        count = int(nbrs.max_count)
-        k_max = max(spec.k_max, math.ceil(count * spec.capacity_multiplier) + 4)
-        if bool(nbrs.overflow) and k_max == spec.k_max:
+        k_fit, blocks = _plan(self.cfg, nbrs, spec.capacity_multiplier)
+        k_max = max(spec.k_max, k_fit)
+        if bool(nbrs.overflow) and (k_max, blocks) == (spec.k_max, spec.blocks):
             k_max = math.ceil(spec.k_max * 1.5)
         extra = spec.extra_capacity
         if bool(nbrs.big.did_buffer_overflow):
@@ -268,7 +269,9 @@ class Simulation:
         if bool(nbrs.cutoff_short):
             margin = min(2.0 * margin, 0.5)
             r_list = max(r_list * 1.3, float(jnp.max(state.h)) * (1 + margin) * 1.15)
-        new = spec.grown(r_list=r_list, k_max=k_max, margin=margin, extra_capacity=extra)
+        new = spec.grown(
+            r_list=r_list, k_max=k_max, margin=margin, extra_capacity=extra, blocks=blocks
+        )
         return Simulation(self.cfg, new, self.n)
 
     def fresh_neighbours(self, state: State) -> Neighbours:
@@ -282,8 +285,14 @@ def _sized_spec(cfg: Config, h_reach, k_max: int, base: NeighbourSpec | None = N
     return spec.grown(r_list=max(r_list, spec.r_list), k_max=k_max)
 
 
+def _plan(cfg: Config, nbrs: Neighbours, multiplier: float):
+    """(k_max, narrow row blocks) planned from the neighbour counts recorded in ``nbrs``."""
+    return plan_blocks(np.asarray(nbrs.counts), cfg.neighbour_blocks, multiplier)
+
+
 def _fit_neighbours(cfg: Config, pos, h, spec: NeighbourSpec, big=None):
-    """A neighbour list at ``pos`` with h_ref = ``h`` that does not overflow.
+    """A neighbour list at ``pos`` with h_ref = ``h`` that does not overflow, its row blocks
+    planned from its counts (:func:`~jaxsph.neighbours.plan_blocks`).
 
     Reuses the jax-md list ``big`` when it still reaches far enough (only re-compacts).
     """
@@ -293,15 +302,15 @@ def _fit_neighbours(cfg: Config, pos, h, spec: NeighbourSpec, big=None):
             nbrs = builder.compact(big, pos, h)
         else:
             nbrs = builder.allocate(pos, h)
-        k_fit = math.ceil(int(nbrs.max_count) * cfg.capacity_multiplier) + 4
+        k_fit, blocks = _plan(cfg, nbrs, cfg.capacity_multiplier)
         if not bool(nbrs.overflow) and not bool(nbrs.cutoff_short):
-            if k_fit == spec.k_max:
+            if (k_fit, blocks) == (spec.k_max, spec.blocks):
                 return spec, nbrs
-            if k_fit < spec.k_max:  # re-pack into the tighter width, same jax-md list
-                spec, big = spec.grown(k_max=k_fit), nbrs.big
-                continue
+            # re-pack into the planned blocks, same jax-md list
+            spec, big = spec.grown(k_max=k_fit, blocks=blocks), nbrs.big
+            continue
         big = None if bool(nbrs.big.did_buffer_overflow) or bool(nbrs.cutoff_short) else nbrs.big
-        spec = spec.grown(k_max=max(k_fit, spec.k_max))
+        spec = spec.grown(k_max=max(k_fit, spec.k_max), blocks=blocks)
         if bool(nbrs.cutoff_short):
             spec = _sized_spec(cfg, h, spec.k_max, spec)
         if bool(nbrs.big.did_buffer_overflow):
@@ -320,12 +329,11 @@ def initial_density(cfg: Config, pos, mass, params: Params):
     h0 = jnp.full((n,), nominal_h(rho_bar, float(jnp.mean(mass)), cfg.n_ngb, dim), pos.dtype)
     tol = h_tolerance(cfg, pos.dtype)
     solve = jax.jit(
-        lambda p, m, hh, idx, mask, cap: solve_h(
+        lambda p, m, hh, pairs, cap: solve_h(
             p,
             m,
             hh,
-            idx,
-            mask,
+            pairs,
             cfg.box,
             params.n_ngb,
             cfg,
@@ -340,7 +348,7 @@ def initial_density(cfg: Config, pos, mass, params: Params):
     for _ in range(10):
         spec, nbrs = _fit_neighbours(cfg, pos, reach, spec, big)
         cap = nbrs.h_ref * (1.0 + spec.margin)
-        dens = solve(pos, mass, h0, nbrs.idx, nbrs.mask, cap)
+        dens = solve(pos, mass, h0, nbrs.pairs, cap)
         if not bool(jnp.any(dens.h >= cap)) and float(jnp.max(dens.residual)) <= tol:
             break
         reach, big = 1.5 * reach, None
@@ -417,12 +425,14 @@ def initial_rates(cfg: Config, state: State, nbrs: Neighbours, params: Params) -
     """Rates and Δt of the initial state (the leapfrog needs a^0 and (du/dt)^0)."""
     if cfg.fixed_particles:
         if cfg.use_conduction:
-            geo = forces.pair_geometry(state.pos, state.mass, state.h, nbrs.idx, nbrs.mask, cfg.box)
-            state = state._replace(
-                dudt_cond=forces.conduction_pass(geo, state.T, state.rho, nbrs.idx, params.kappa)
+            s = state
+            rate = forces.all_conduction(
+                nbrs.pairs, s.pos, s.mass, s.h, s.T, s.rho, cfg.box, params.kappa
             )
+            state = state._replace(dudt_cond=rate)
     else:
-        r = forces.hydro_pass(
+        r = forces.all_rates(
+            nbrs.pairs,
             state.pos,
             state.vel,
             state.mass,
@@ -432,8 +442,6 @@ def initial_rates(cfg: Config, state: State, nbrs: Neighbours, params: Params) -
             state.T,
             state.P,
             state.c,
-            nbrs.idx,
-            nbrs.mask,
             cfg.box,
             params,
             use_viscosity=cfg.use_viscosity,

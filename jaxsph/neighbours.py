@@ -1,7 +1,7 @@
 """Neighbour pairs for variable smoothing lengths, built on jax-md cell lists.
 
 A jax-md dense list with a global cutoff ``r_list`` (>= max h (1 + margin)) is compacted at
-every rebuild into a short per-particle list holding only the pairs that can interact,
+every rebuild into a short list holding only the pairs that can interact,
 r < max(h_i, h_j)(1 + margin) + skin. Guarantees, checked at run time:
 
 - a rebuild happens when any particle moved more than skin/2 since the last one, or when any
@@ -10,6 +10,23 @@ r < max(h_i, h_j)(1 + margin) + skin. Guarantees, checked at run time:
   :class:`Neighbours` so the driver redoes the chunk with larger sizes: no pair within
   max(h_i, h_j) is ever dropped silently.
 
+**Row blocks.** Neighbour counts can differ by a factor of 30 between a liquid and its vapour,
+so the compact list is split into a few blocks of rows of different widths: a pass costs
+sum_b N_b K_b instead of N K_max. The sizes (N_b, K_b) are static (:class:`NeighbourSpec`);
+at every rebuild the particles are sorted by their count and the N_1 with the fewest
+neighbours fill block 1, the next N_2 block 2, and so on. A block whose largest count exceeds
+its width sets ``overflow``. Pair passes work on one block at a time (row-side values
+``x[rows]``); :func:`map_blocks` puts their per-row results back in particle order. With one
+block the rows are all particles in order (``rows = None``) and nothing is sorted.
+
+**Planning** (:func:`plan_blocks`, host side) from the sorted counts c: a block whose rows have
+at most t neighbours is ``block_width(t)`` = ceil(multiplier t) + 4 wide, and every block
+boundary at count t leaves ceil(multiplier #{c > t}) + 4 rows to the wider blocks above it.
+The row headroom matters because assignment is by rank: if more particles than planned grow
+past a boundary, the surplus lands in the narrower block and overflows its width. Among the
+boundaries that minimise sum_b N_b K_b, a further block is taken only when it saves at least
+10 % of the slots (each block costs extra gathers and launches).
+
 Padding entries point to the particle itself and carry ``mask = False``.
 """
 
@@ -17,6 +34,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import math
 from typing import NamedTuple
 
 import jax
@@ -24,10 +42,18 @@ import jax.numpy as jnp
 import numpy as np
 from jax_md import partition, space
 
+#: A further row block must cut the listed slots by at least this fraction.
+MIN_BLOCK_GAIN = 0.1
+
 
 @dataclasses.dataclass(frozen=True)
 class NeighbourSpec:
-    """Static sizes of the neighbour machinery (changing one recompiles)."""
+    """Static sizes of the neighbour machinery (changing one recompiles).
+
+    ``blocks``: (rows, width) of the narrow row blocks, narrowest first; the remaining rows
+    (the particles with the most neighbours) form the last block, ``k_max`` wide. Empty: one
+    block of all particles.
+    """
 
     box: float
     r_list: float
@@ -36,8 +62,12 @@ class NeighbourSpec:
     k_max: int
     capacity_multiplier: float = 1.3
     extra_capacity: int = 0
+    blocks: tuple[tuple[int, int], ...] = ()
 
-    def grown(self, *, r_list=None, k_max=None, margin=None, extra_capacity=None):
+    def __post_init__(self):  # JSON gives lists; a static jit argument must be hashable
+        object.__setattr__(self, "blocks", tuple((int(r), int(k)) for r, k in self.blocks))
+
+    def grown(self, *, r_list=None, k_max=None, margin=None, extra_capacity=None, blocks=None):
         """A larger spec after an overflow (fields left None keep their value)."""
         return dataclasses.replace(
             self,
@@ -45,20 +75,87 @@ class NeighbourSpec:
             k_max=self.k_max if k_max is None else k_max,
             margin=self.margin if margin is None else margin,
             extra_capacity=self.extra_capacity if extra_capacity is None else extra_capacity,
+            blocks=self.blocks if blocks is None else blocks,
         )
+
+    def layout(self, n: int) -> tuple[tuple[int, int], ...]:
+        """(rows, width) of every block for ``n`` particles, the widest last."""
+        rest = n - sum(r for r, _ in self.blocks)
+        if rest < 1 or any(r < 1 or k < 1 for r, k in self.blocks):
+            raise ValueError(f"row blocks {self.blocks} do not fit {n} particles")
+        return (*self.blocks, (rest, self.k_max))
+
+    def slots(self, n: int) -> int:
+        """Listed pair slots sum_b N_b K_b (the cost of one pass)."""
+        return sum(r * k for r, k in self.layout(n))
+
+    def widened(self, factor: float, n: int) -> NeighbourSpec:
+        """Every block ``factor`` wider, and ``factor`` more rows above each block boundary."""
+        layout = self.layout(n)
+        above = np.cumsum([r for r, _ in layout][::-1])[::-1]  # rows from each block up
+        edges = [n] + [min(n, math.ceil(factor * int(a))) for a in above[1:]]
+        k_max, blocks = _blocks_from_edges(edges, [math.ceil(factor * k) for _, k in layout])
+        return self.grown(k_max=k_max, blocks=blocks)
+
+
+def _blocks_from_edges(edges, widths):
+    """(k_max, narrow blocks) from the first sorted row of each block and the block widths.
+
+    ``edges[b]`` counts the rows in blocks b, b + 1, ... (``edges[0]`` = N, non-increasing);
+    blocks left without rows are dropped.
+    """
+    blocks = [(edges[b] - edges[b + 1], widths[b]) for b in range(len(edges) - 1)]
+    blocks = [(rows, k) for rows, k in blocks if rows > 0]
+    return int(widths[-1]), tuple(blocks)
+
+
+class Block(NamedTuple):
+    """One block of rows of the compact list (a pytree).
+
+    ``rows`` [N_b]: the particle of each row (None: all particles in order); ``idx`` [N_b, K_b]
+    neighbour indices (the row's own particle for padding); ``mask`` [N_b, K_b] valid entries.
+    """
+
+    rows: jnp.ndarray | None
+    idx: jnp.ndarray
+    mask: jnp.ndarray
+
+
+class PairList(NamedTuple):
+    """The compact list: its blocks and ``inverse`` [N], the row of particle i in the blocks
+    concatenated (None with one block in particle order)."""
+
+    blocks: tuple[Block, ...]
+    inverse: jnp.ndarray | None
+
+    def padded(self):
+        """(idx, mask) [N, K_max] in particle order, every block padded to the widest width
+        (for tests and diagnostics; the engine works on the blocks)."""
+        if self.inverse is None:
+            (b,) = self.blocks
+            return b.idx, b.mask
+        k = max(b.idx.shape[1] for b in self.blocks)
+
+        def pad(b):
+            extra = k - b.idx.shape[1]
+            own = jnp.broadcast_to(b.rows[:, None], (b.rows.shape[0], extra))
+            return jnp.concatenate([b.idx, own], 1), jnp.pad(b.mask, ((0, 0), (0, extra)))
+
+        return map_blocks(pad, self)
 
 
 class Neighbours(NamedTuple):
     """Compact neighbour list and its bookkeeping (a pytree).
 
-    - ``idx`` [N, K] neighbour indices (self for padding), ``mask`` [N, K] valid entries.
-    - ``h_ref`` [N]: h at the last rebuild; ``ref_pos`` [N, d]: positions then.
+    - ``pairs``: the :class:`PairList`; ``h_ref`` [N]: h at the last rebuild; ``ref_pos``
+      [N, d]: positions then.
     - ``big``: the jax-md list; ``n_rebuilds``, ``max_count`` statistics;
       ``overflow`` / ``cutoff_short``: problems that make the driver redo a chunk.
+    - ``counts`` [N]: the sorted per-particle neighbour counts, each rank's maximum over the
+      rebuilds since allocation (``counts[-1] == max_count``); blocks are planned from it.
     """
 
-    idx: jnp.ndarray
-    mask: jnp.ndarray
+    pairs: PairList
     h_ref: jnp.ndarray
     ref_pos: jnp.ndarray
     big: partition.NeighborList
@@ -66,6 +163,24 @@ class Neighbours(NamedTuple):
     max_count: jnp.ndarray
     overflow: jnp.ndarray
     cutoff_short: jnp.ndarray
+    counts: jnp.ndarray
+
+
+def map_blocks(fn, pairs: PairList, *per_block):
+    """``fn(block, *extras)`` for every block; its per-row outputs (a pytree of [N_b, ...]
+    arrays) are concatenated and returned in particle order ([N, ...]).
+
+    ``per_block``: sequences with one entry per block, passed as the extras.
+    """
+    outs = [fn(b, *extra) for b, *extra in zip(pairs.blocks, *per_block, strict=True)]
+    if pairs.inverse is None:
+        return outs[0]
+    return jax.tree.map(lambda *xs: jnp.concatenate(xs)[pairs.inverse], *outs)
+
+
+def row_values(x, rows):
+    """Row-side values of a block: ``x[rows]``, or ``x`` itself when ``rows`` is None."""
+    return x if rows is None else x[rows]
 
 
 def minimum_image(dx, box):
@@ -73,16 +188,17 @@ def minimum_image(dx, box):
     return dx - box * jnp.round(dx / box)
 
 
-def pair_separations(pos, idx, box):
+def pair_separations(pos, idx, box, rows=None):
     """Per-component separations r_i - r_j for the listed pairs, and r^2.
 
+    ``rows``: the particles of the rows of ``idx`` (None: all particles in order).
     Components are gathered one at a time ([N, K] each), which is several times faster
     on CPU than gathering an [N, K, d] array.
     """
     dxs = []
     for k in range(pos.shape[1]):
         x = pos[:, k]
-        dxs.append(minimum_image(x[:, None] - x[idx], box))
+        dxs.append(minimum_image(row_values(x, rows)[:, None] - x[idx], box))
     r2 = sum(d * d for d in dxs)
     return dxs, r2
 
@@ -101,8 +217,21 @@ def _jaxmd_fn(spec: NeighbourSpec, n: int, dim: int):
     )
 
 
+def _pack(j, keep, own, width):
+    """Kept entries of each row of ``j`` packed left into [rows, width]; padding = ``own``."""
+    slot = jnp.cumsum(keep, axis=1, dtype=j.dtype) - 1
+    slot = jnp.where(keep & (slot < width), slot, width)
+    rows = jnp.broadcast_to(jnp.arange(j.shape[0], dtype=j.dtype)[:, None], j.shape)
+    idx = jnp.broadcast_to(own[:, None], (j.shape[0], width))
+    idx = idx.at[rows, slot].set(j, mode="drop")
+    mask = jnp.zeros((j.shape[0], width), bool).at[rows, slot].set(True, mode="drop")
+    return idx, mask
+
+
 def _compact(big_idx, pos, h, spec: NeighbourSpec):
-    """Keep pairs with r < max(h_i, h_j)(1 + margin) + skin, packed into [N, k_max]."""
+    """Keep pairs with r < max(h_i, h_j)(1 + margin) + skin, packed into row blocks.
+
+    Returns (pairs, sorted counts, overflow of a block)."""
     n = pos.shape[0]
     valid = big_idx < n
     self_idx = jnp.arange(n, dtype=big_idx.dtype)
@@ -110,14 +239,22 @@ def _compact(big_idx, pos, h, spec: NeighbourSpec):
     _, r2 = pair_separations(pos, j, spec.box)
     reach = jnp.maximum(h[:, None], h[j]) * (1.0 + spec.margin) + spec.skin
     keep = valid & (r2 < reach * reach)
-    count = jnp.sum(keep, axis=1)
-    slot = jnp.cumsum(keep, axis=1, dtype=big_idx.dtype) - 1
-    slot = jnp.where(keep & (slot < spec.k_max), slot, spec.k_max)
-    rows = jnp.broadcast_to(self_idx[:, None], j.shape)
-    idx = jnp.broadcast_to(self_idx[:, None], (n, spec.k_max))
-    idx = idx.at[rows, slot].set(j, mode="drop")
-    mask = jnp.zeros((n, spec.k_max), bool).at[rows, slot].set(True, mode="drop")
-    return idx, mask, jnp.max(count)
+    count = jnp.sum(keep, axis=1).astype(jnp.int32)
+    layout = spec.layout(n)
+    if len(layout) == 1:
+        idx, mask = _pack(j, keep, self_idx, spec.k_max)
+        return PairList((Block(None, idx, mask),), None), jnp.sort(count), count.max() > spec.k_max
+    order = jnp.argsort(count, stable=True).astype(big_idx.dtype)
+    ranked = count[order]
+    blocks, over, start = [], jnp.zeros((), bool), 0
+    for rows_b, width in layout:
+        rows = order[start : start + rows_b]
+        idx, mask = _pack(j[rows], keep[rows], rows, width)
+        blocks.append(Block(rows, idx, mask))
+        over = over | (ranked[start + rows_b - 1] > width)
+        start += rows_b
+    inverse = jnp.zeros(n, big_idx.dtype).at[order].set(self_idx)
+    return PairList(tuple(blocks), inverse), ranked, over
 
 
 @functools.partial(jax.jit, static_argnames="spec")
@@ -129,6 +266,7 @@ class NeighbourBuilder:
     """Holds the static jax-md function for one :class:`NeighbourSpec`."""
 
     def __init__(self, spec: NeighbourSpec, n: int, dim: int):
+        spec.layout(n)  # the blocks fit n particles
         self.spec = spec
         self.fn = _jaxmd_fn(spec, n, dim)
 
@@ -141,9 +279,8 @@ class NeighbourBuilder:
         """Neighbours from an existing jax-md list ``big`` built at ``pos`` (host side)."""
         zero = jnp.zeros((), jnp.int32)
         no = jnp.zeros((), bool)
-        return self._packed(
-            big, pos, h, _compact_jit(big.idx, pos, h, self.spec), zero, zero, no, no
-        )
+        packed = _compact_jit(big.idx, pos, h, self.spec)
+        return self._packed(big, pos, h, packed, zero, zero, no, no, packed[1])
 
     def rebuild(self, nbrs: Neighbours, pos, h) -> Neighbours:
         """Rebuild both lists at ``pos`` (jit-safe); statistics and trouble flags accumulate."""
@@ -159,22 +296,25 @@ class NeighbourBuilder:
             nbrs.max_count,
             nbrs.overflow,
             nbrs.cutoff_short,
+            jnp.maximum(nbrs.counts, packed[1]),
         )
 
-    def _packed(self, big, pos, h, packed, n_rebuilds, max_count, overflow, short) -> Neighbours:
+    def _packed(
+        self, big, pos, h, packed, n_rebuilds, max_count, overflow, short, counts
+    ) -> Neighbours:
         """The :class:`Neighbours` record of a compacted list, merged with earlier flags."""
         spec = self.spec
-        idx, mask, count = packed
+        pairs, ranked, block_over = packed
         return Neighbours(
-            idx=idx,
-            mask=mask,
+            pairs=pairs,
             h_ref=h,
             ref_pos=pos,
             big=big,
             n_rebuilds=n_rebuilds,
-            max_count=jnp.maximum(max_count, count.astype(jnp.int32)),
-            overflow=overflow | (count > spec.k_max) | big.did_buffer_overflow.astype(bool),
+            max_count=jnp.maximum(max_count, ranked[-1]),
+            overflow=overflow | block_over | big.did_buffer_overflow.astype(bool),
             cutoff_short=short | (jnp.max(h) * (1 + spec.margin) > spec.r_list),
+            counts=counts,
         )
 
     def update(self, nbrs: Neighbours, pos, h) -> Neighbours:
@@ -187,6 +327,52 @@ class NeighbourBuilder:
         grew = jnp.any(h > nbrs.h_ref * (1.0 + 0.5 * spec.margin))
         rebuild = jax.jit(self.rebuild)  # named in the jaxpr: "rebuild"
         return jax.lax.cond(moved | grew, lambda: rebuild(nbrs, pos, h), lambda: nbrs)
+
+
+def block_width(count, multiplier: float) -> int:
+    """Width of a block whose rows have at most ``count`` neighbours: ceil(m count) + 4."""
+    return math.ceil(int(count) * multiplier) + 4
+
+
+def plan_blocks(counts, n_blocks: int, multiplier: float):
+    """(k_max, narrow blocks) of at most ``n_blocks`` row blocks for neighbour ``counts``.
+
+    The rule (module docstring): widths ``block_width(t)``, ceil(multiplier #{c > t}) + 4 rows
+    above each boundary t, boundaries minimising the listed slots, and a further block only
+    when it saves at least :data:`MIN_BLOCK_GAIN` of them. Exact dynamic programme over the
+    distinct counts.
+    """
+    c = np.sort(np.asarray(counts, np.int64))
+    n = c.size
+    k_top = block_width(c[-1], multiplier)
+    t = np.unique(c[c < c[-1]])
+    if t.size > 512:  # boundaries at 512 spread counts are as good and keep the DP small
+        t = np.unique(t[np.linspace(0, t.size - 1, 512).round().astype(np.int64)])
+    width = np.ceil(t * multiplier).astype(np.int64) + 4
+    t, width = t[width < k_top], width[width < k_top]
+    above = n - np.searchsorted(c, t, side="right")  # #{c > t}
+    rows_up = np.minimum(n, np.ceil(above * multiplier).astype(np.int64) + 4)
+    best, plan = n * k_top, (k_top, ())
+    # tail[i]: fewest slots above boundary i (rows above i pay their extra width), given the
+    # boundaries chosen above it; nxt[m][i]: the next boundary up (-1: the top block)
+    tail = rows_up * (k_top - width)
+    nxt = [np.full(t.size, -1)]
+    for m in range(1, n_blocks):
+        total = n * width + tail
+        if t.size and total.min() < (1.0 - MIN_BLOCK_GAIN) * best:
+            i = int(np.argmin(total))
+            best, chain = int(total[i]), [i]
+            for level in range(m - 1, 0, -1):
+                chain.append(int(nxt[level][chain[-1]]))
+            edges = [n, *(int(rows_up[k]) for k in chain)]
+            plan = _blocks_from_edges(edges, [*(int(width[k]) for k in chain), k_top])
+        if m == n_blocks - 1 or not t.size:
+            break
+        step = rows_up[:, None] * (width[None, :] - width[:, None]) + tail[None, :]
+        step = np.where(np.arange(t.size)[None, :] > np.arange(t.size)[:, None], step, np.inf)
+        nxt.append(np.argmin(step, axis=1))
+        tail = np.min(step, axis=1)
+    return plan
 
 
 def initial_spec(h, box, cfg, k_max=None) -> NeighbourSpec:

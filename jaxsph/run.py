@@ -48,7 +48,7 @@ from jaxsph.io import (
 from jaxsph.io.atomic import atomic_write_bytes
 from jaxsph.io.checkpoints import FORMAT_NAME
 from jaxsph.io.series import REQUIRED_COLUMNS
-from jaxsph.neighbours import Neighbours, NeighbourSpec
+from jaxsph.neighbours import NeighbourSpec
 from jaxsph.scenes import registry
 from jaxsph.scenes.registry import SceneSetup
 from jaxsph.state import State
@@ -274,10 +274,11 @@ def advance_with_retry(sim: Simulation, carry: Carry, target: float, retries: in
 
 
 def regrown(sim: Simulation, carry: Carry) -> Simulation:
-    """A simulation with more room in both neighbour lists (jax-md dense and compact)."""
+    """A simulation with more room in both neighbour lists (jax-md dense and compact: every
+    row block 1.25 times wider, with 1.25 times the rows above each block boundary)."""
     spec = sim.spec
     extra = max(16, 2 * spec.extra_capacity, int(carry.nbrs.big.max_occupancy) // 2)
-    bigger = spec.grown(k_max=math.ceil(1.25 * spec.k_max), extra_capacity=extra)
+    bigger = spec.widened(1.25, sim.n).grown(extra_capacity=extra)
     return Simulation(sim.cfg, bigger, sim.n)
 
 
@@ -387,20 +388,21 @@ def restore(path, meta: Mapping[str, Any], cfg: Config, dtype):
 
 
 def _template_carry(sim: Simulation, cap: Mapping[str, Any], leaf_dtypes) -> Carry:
-    """A Carry of the saved tree structure: scalar placeholders of the stored leaf dtypes, and a
-    jax-md list of this simulation's builder with the saved static capacities."""
+    """A Carry of the saved tree structure: scalar placeholders of the stored leaf dtypes, the
+    row blocks of this simulation's spec and a jax-md list of its builder with the saved static
+    capacities."""
     n, dim, box = sim.n, sim.cfg.dim, sim.cfg.box
     dtype = jnp.dtype(leaf_dtypes[0])
     rng = np.random.default_rng(0)
     pos = jnp.asarray(rng.uniform(0.0, box, (n, dim)), dtype)
     h = jnp.full((n,), nominal_h(1.0, box**dim / n, sim.cfg.n_ngb, dim), dtype)
-    big = sim.builder.allocate(pos, h).big
+    nbrs = sim.builder.allocate(pos, h)  # the tree structure of this spec's row blocks
     big = dataclasses.replace(
-        big,
+        nbrs.big,
         max_occupancy=int(cap["max_occupancy"]),
         cell_list_capacity=cap["cell_list_capacity"],
     )
-    nbrs = Neighbours(*[big if f == "big" else 0 for f in Neighbours._fields])
+    nbrs = nbrs._replace(big=big)
     like = Carry(State(*[0] * len(State._fields)), nbrs, Status(*[0] * len(Status._fields)))
     leaves, treedef = jax.tree_util.tree_flatten(like)
     if len(leaves) != len(leaf_dtypes):

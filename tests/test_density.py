@@ -50,12 +50,12 @@ def test_perfect_lattice_density(dim, n_side, n_ngb):
 def test_drho_dh_matches_finite_difference():
     cfg = Config(dim=2, n_ngb=40)
     sim, carry = setup_system(cfg, 20, T=1.3)
-    s, nb = carry.state, carry.nbrs
-    _, r2 = pair_separations(s.pos, nb.idx, 1.0)
-    rho, drho = density.summation(r2, nb.mask, s.mass, nb.idx, s.h, 2)
+    s, (idx, mask) = carry.state, carry.nbrs.pairs.padded()
+    _, r2 = pair_separations(s.pos, idx, 1.0)
+    rho, drho = density.summation(r2, mask, s.mass, idx, s.h, 2)
     eps = 1e-6 * s.h
-    rp, _ = density.summation(r2, nb.mask, s.mass, nb.idx, s.h + eps, 2)
-    rm, _ = density.summation(r2, nb.mask, s.mass, nb.idx, s.h - eps, 2)
+    rp, _ = density.summation(r2, mask, s.mass, idx, s.h + eps, 2)
+    rm, _ = density.summation(r2, mask, s.mass, idx, s.h - eps, 2)
     # pairs never cross the support at h +- eps here (the list reaches 1.1 h), so FD is clean
     np.testing.assert_allclose(drho, (rp - rm) / (2 * eps), rtol=1e-6)
     f = density.grad_h_factor(rho, drho, s.h, 2)
@@ -72,8 +72,9 @@ def test_bias_correction_3d():
     s = c_on.state
     # at the same target kernel mass, the corrected density is solved at a larger h; check the
     # corrected value directly at the converged h:
-    _, r2 = pair_separations(s.pos, c_on.nbrs.idx, 1.0)
-    raw, _ = density.summation(r2, c_on.nbrs.mask, s.mass, c_on.nbrs.idx, s.h, 3)
+    idx, mask = c_on.nbrs.pairs.padded()
+    _, r2 = pair_separations(s.pos, idx, 1.0)
+    raw, _ = density.summation(r2, mask, s.mass, idx, s.h, 3)
     expect = raw - density.bias_epsilon(50.0) * s.mass * kernel.w_self(s.h, 3)
     np.testing.assert_allclose(s.rho, expect, rtol=1e-12)
     assert float(jnp.mean(c_on.state.h)) > float(jnp.mean(c_off.state.h))
@@ -87,8 +88,8 @@ def test_linearised_step_density_matches_exact_summation():
     cfg = Config(dim=2, n_ngb=30, T0=0.8, thermostat=True, dt_max=5e-4)
     sim, carry = setup_system(cfg, 20, T=0.8, vel_amp=0.3, jitter=0.3)
     sim, carry = integrate.advance(sim, carry, 0.02)
-    s, nb = carry.state, carry.nbrs
-    _, r2 = pair_separations(s.pos, nb.idx, 1.0)
-    exact, _ = density.summation(r2, nb.mask, s.mass, nb.idx, s.h, 2)
+    s, (idx, mask) = carry.state, carry.nbrs.pairs.padded()
+    _, r2 = pair_separations(s.pos, idx, 1.0)
+    exact, _ = density.summation(r2, mask, s.mass, idx, s.h, 2)
     assert int(s.step) == 40
     np.testing.assert_allclose(np.asarray(s.rho), np.asarray(exact), rtol=1e-6)

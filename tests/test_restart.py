@@ -95,7 +95,9 @@ def test_checkpoint_holds_carry_key_spec_and_config(runs):
         np.testing.assert_array_equal(f["key"][()], [0, 0])  # PRNGKey(seed = 0)
         assert '"k_max"' in f.attrs["capacity"] and '"kappa": 0.01' in f.attrs["config"]
         paths = [f["state"][name].attrs["path"] for name in f["state"]]
-    assert any(".nbrs.idx" in p for p in paths) and any(".status.code" in p for p in paths)
+    assert any(".nbrs.pairs.blocks[0].idx" in p for p in paths) and any(
+        ".status.code" in p for p in paths
+    )
 
 
 def test_a_failed_h_solve_is_redone_with_larger_lists(monkeypatch):
@@ -116,7 +118,7 @@ def test_a_failed_h_solve_is_redone_with_larger_lists(monkeypatch):
     assert calls[0] == sim.spec and calls[1] == new_sim.spec
     assert new_sim.spec.k_max == math.ceil(1.25 * sim.spec.k_max)
     assert new_sim.spec.extra_capacity >= 16 and new_sim.spec.r_list == sim.spec.r_list
-    assert new_carry.nbrs.idx.shape[1] == new_sim.spec.k_max
+    assert new_carry.nbrs.pairs.blocks[-1].idx.shape[1] == new_sim.spec.k_max
     np.testing.assert_array_equal(new_carry.state.pos, carry.state.pos)
 
     calls.clear()
