@@ -85,6 +85,25 @@ def test_blocks_partition_the_single_padded_list(two_phase):
     np.testing.assert_array_equal(np.asarray(mask), np.asarray(one.mask))
 
 
+def test_cell_list_and_all_pairs_search_find_the_same_pairs(two_phase, monkeypatch):
+    # The jax-md candidate search is all-pairs or by cells depending on the cell count
+    # (neighbours.use_cell_list). Both must give exactly the same compact list: a pair lost by
+    # either would change the physics. Sorted per row, since candidate order may differ.
+    from jaxsph import neighbours
+
+    sim, carry = two_phase
+    lists = {}
+    for cells in (True, False):
+        monkeypatch.setattr(neighbours, "use_cell_list", lambda *a, c=cells: c)
+        builder = NeighbourBuilder(sim.spec, sim.n, 2)
+        nb = builder.allocate(carry.state.pos, carry.nbrs.h_ref)
+        idx, mask = (np.asarray(x) for x in nb.pairs.padded())
+        lists[cells] = np.sort(np.where(mask, idx, -1), axis=1)
+        assert not bool(nb.overflow)
+    assert np.count_nonzero(lists[True] >= 0) > 40 * sim.n  # > 40 listed pairs per particle
+    np.testing.assert_array_equal(lists[True], lists[False])
+
+
 def _close(a, b):
     # same pair terms summed in the same order, only the padding length differs: roundoff of
     # O(K) float64 terms ~ 1e-16 sqrt(K), relative to the field's scale
