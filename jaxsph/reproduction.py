@@ -252,8 +252,19 @@ SCALES: dict[str, Scale] = {
         dtype="float32",
         conduction=ConductionPlan(dim=2, n_values=(500, 1400, 2200, 10000), n_ngb=40.0),
         spinodal=SpinodalPlan(dim=2, n=2000, n_ngb=30.0, t_end=6.0, dt_max=2e-3),
-        sweep_T0s=(0.8, 0.6, 0.9, 1.0, 1.1),
-        t_end_by_T0=((0.8, 10.0), (0.6, 5.0), (0.9, 8.0), (1.0, 14.0), (1.1, 30.0)),
+        sweep_T0s=PAPER_T0S,
+        t_end_by_T0=(
+            (0.6, 5.0),
+            (0.7, 8.0),
+            (0.75, 10.0),
+            (0.8, 10.0),
+            (0.85, 10.0),
+            (0.9, 10.0),
+            (0.95, 12.0),
+            (1.0, 14.0),
+            (1.05, 20.0),
+            (1.1, 30.0),
+        ),
         t_end_nt=10.0,
         budget_min=28.0,
         notes=(
@@ -264,14 +275,14 @@ SCALES: dict[str, Scale] = {
             "The conduction resolutions N = 500, 1400, 2200, 10000 in 2D have the linear "
             "resolution (particles per length) of the paper's 1e4, 5e4, 1e5, 1e6 in 3D.",
             "The adaptive Eq. 13 timestep (capped at 2e-3) replaces the paper's fixed 1e-4.",
-            "The runs end at t = 10 (T0 = 0.6: 5, 0.9: 8, 1.0: 14, 1.1: 30) instead of "
+            "The runs end at t = 10 (T0 = 0.6: 5, 0.7: 8, 0.95: 12, 1.0: 14, 1.05: 20, "
+            "1.1: 30) instead of "
             "t = 20-50, so late-stage (IH) exponents and t_x beyond t ~ 10 cannot be measured; "
             "a 2D box of side 1 with 2000 particles also saturates the domain growth (finite "
             "size) earlier. Cost per time unit after demixing grows with the liquid density "
             "(Courant limit), hence the shorter T0 = 0.6 run.",
-            "Quench sweep subset T0 = 0.6, 0.8, 0.9, 1.0, 1.1 (of the paper's ten) for time; "
-            "the scale has a 28 min wall-clock budget (T0 = 1.1 runs last and is the first to "
-            "be cut if the CPU is slow).",
+            "All ten of the paper's T0; the scale has a 28 min wall-clock budget (T0 = 1.1 "
+            "runs last and is the first to be cut if the CPU is slow).",
         ),
     ),
     "large": Scale(
