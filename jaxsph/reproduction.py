@@ -1032,13 +1032,13 @@ def main_rows(
             if "split_rho_vap" in a:
                 rows.append(
                     [
-                        "T0=0.8 with thermostat: liquid mass fraction at t_end",
-                        f"{fmt(a['lever_liquid_fraction'], 3)} (lever rule at 0.8)",
-                        fmt(a["late_liquid_fraction"], 3),
-                        diff(a["late_liquid_fraction"], a["lever_liquid_fraction"]),
+                        "T0=0.8 with thermostat: vapour mass fraction at t_end",
+                        f"{fmt(1 - a['lever_liquid_fraction'], 3)} (lever rule at 0.8)",
+                        fmt(1 - a["late_liquid_fraction"], 3),
+                        diff(1 - a["late_liquid_fraction"], 1 - a["lever_liquid_fraction"]),
                         "volume conservation at this split and the late ρ_liq forces ρ_vap = "
-                        f"{fmt(a['split_rho_vap'], 4)}; change over the late window "
-                        f"{a['late_liquid_fraction_drift']:+.4f}",
+                        f"{fmt(a['split_rho_vap'], 4)}; the liquid fraction changed by "
+                        f"{a['late_liquid_fraction_drift']:+.4f} over the late window",
                     ]
                 )
                 rows.append(
@@ -1614,6 +1614,15 @@ def write_report(
 
 _REL = re.compile(r"\(([+-]?\d+)%\)")
 
+_SPLIT_REASON = (
+    "the phase split freezes soon after t_ξ: the liquid mass fraction stays short of the "
+    "lever rule (see the row), so volume conservation holds the vapour dense, and both "
+    "phases sit at one common pressure above P_sat (mechanical but not Maxwell "
+    "equilibrium); in our 2D runs neither a longer run, nor N = 4000, nor N_ngb = 48 "
+    "moves the split (`benchmarks/phase_density_convergence.py`), so the 3D `large` scale "
+    "is the test of whether the paper's kernel and resolution reach the binodal"
+)
+
 #: Why a quantity can differ at a reduced scale (keyed by a fragment of the row's name).
 MISMATCH_REASONS = (
     (
@@ -1641,15 +1650,9 @@ MISMATCH_REASONS = (
         "t_ξ follows t_D (same seeding argument); the paper's values are only inferred from "
         "the start of its fit intervals",
     ),
-    (
-        "ρ_",
-        "the phase split freezes soon after t_ξ: the liquid mass fraction stays short of the "
-        "lever rule (see the row), so volume conservation holds the vapour dense, and both "
-        "phases sit at one common pressure above P_sat (mechanical but not Maxwell "
-        "equilibrium); in our 2D runs neither a longer run, nor N = 4000, nor N_ngb = 48 "
-        "moves the split (`benchmarks/phase_density_convergence.py`), so the 3D `large` scale "
-        "is the test of whether the paper's kernel and resolution reach the binodal",
-    ),
+    ("ρ_", _SPLIT_REASON),
+    ("mass fraction", _SPLIT_REASON),
+    ("P_liq", _SPLIT_REASON),
     (
         "late mean T",
         "the no-thermostat run stops before t = 20, while the paper's last heating stage "
@@ -1685,9 +1688,11 @@ def _discussion(conduction, analyses, scale, rows=()) -> list[str]:
     off = [r for r in rows if agreement(r) == "no"]
     if off and (scale is None or scale.name != "large"):
         out.append(f"- {len(off)} main-table rows do not agree; why, at this scale:")
+        hits: dict[str, list[str]] = {}  # one bullet per reason, in the table's key order
         for key, reason in MISMATCH_REASONS:
-            hit = [r[0] for r in off if key in r[0]]
+            hits.setdefault(reason, []).extend(r[0] for r in off if key in r[0])
             off = [r for r in off if key not in r[0]]
+        for reason, hit in hits.items():
             if hit:
                 out.append(f"  - {'; '.join(hit)}: {reason}.")
         for r in off:
