@@ -1627,8 +1627,9 @@ _SPLIT_REASON = (
 MISMATCH_REASONS = (
     (
         "α_",
-        "the Fig. 10 exponents need the full T0 sweep over a resolved range of quench depths "
-        "(here a subset of T0, each marker from one run); `large` runs all ten T0",
+        "the Fig. 10 exponents are fits of t_D, t_ξ, t_x against the quench depth, so they "
+        "inherit the unconverged 2D t_D (see the t_D remark; each marker is one run); the "
+        "`large` scale runs all ten T0 in the paper's set-up",
     ),
     (
         "α(",
