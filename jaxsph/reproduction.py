@@ -1618,7 +1618,7 @@ _SPLIT_REASON = (
     "the phase split freezes soon after t_ξ: the liquid mass fraction stays short of the "
     "lever rule (see the row), so volume conservation holds the vapour dense, and both "
     "phases sit at one common pressure above P_sat (mechanical but not Maxwell "
-    "equilibrium); in our 2D runs neither a longer run, nor N = 4000, nor N_ngb = 48 "
+    "equilibrium); in our 2D runs neither a longer run, nor N = 4000 or 8000, nor N_ngb = 48 "
     "moves the split (`benchmarks/phase_density_convergence.py`), so the 3D `large` scale "
     "is the test of whether the paper's kernel and resolution reach the binodal"
 )
