@@ -3,7 +3,7 @@
     python benchmarks/reproduce.py --scale small --out DIR [--only NAME ...] [--fresh]
     python benchmarks/reproduce.py --scale small --out DIR --report-only
 
-Scales: ``tiny`` (a smoke test of a few steps), ``small`` (2D; about 25 min on two CPU cores),
+Scales: ``tiny`` (a smoke test of a few steps), ``small`` (2D; about 20 min on two CPU cores),
 ``large`` (the paper's 3D set-up, N = 1e5, N_ngb = 250, fixed dt = 1e-4; meant for a GPU).
 Writes DIR/report.md, DIR/figures/*.png and DIR/data/<experiment>.npz (the collected series;
 an interrupted run resumes from them unless ``--fresh``). See :mod:`jaxsph.reproduction`.

@@ -13,7 +13,7 @@ with PNG figures:
   late phase densities against the binodal) and a quench sweep with thermostat (t_D, t_xi, t_x
   against the quench depth, Table II exponents, E_kin peaks, nucleation at T0 = 1.1).
 
-Scales (:data:`SCALES`): ``tiny`` (tests; a few steps), ``small`` (2D, about 25 minutes on two
+Scales (:data:`SCALES`): ``tiny`` (tests; a few steps), ``small`` (2D, about 20 minutes on two
 CPU cores), ``large`` (the paper's 3D set-up: N = 1e5, N_ngb = 250, fixed dt = 1e-4; a GPU).
 
 Library use::
