@@ -16,6 +16,7 @@ import math
 import sys
 import time
 import tomllib
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -73,6 +74,8 @@ def main(argv: list[str] | None = None) -> int:
     except SystemExit as err:  # --help
         return int(err.code or 0)
     command = {"run": _cmd_run, "scenes": _cmd_scenes, "analyze": _cmd_analyze}[args.command]
+    # jax-md's list allocation scatters int64 into int32 (harmless; the same filter as pytest's)
+    warnings.filterwarnings("ignore", "scatter inputs have incompatible types", FutureWarning)
     try:
         return command(args)
     except (UsageError, *INPUT_ERRORS) as err:
