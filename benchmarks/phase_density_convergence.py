@@ -72,7 +72,7 @@ def main(argv=None) -> int:
         print(
             f"| {int(res['meta']['n'])} | {float(res['n_ngb']):g} | {a['t_last']:.1f} | "
             f"{a['late_rho_med_liq']:.4f} | {a['late_rho_med_vap']:.4f} | "
-            f"{a['late_liquid_fraction']:.3f} ({a['lever_liquid_fraction']:.3f}) | "
+            f"{a['liquid_fraction_end']:.3f} ({a['lever_liquid_fraction']:.3f}) | "
             f"{a['split_rho_vap']:.4f} | {a['late_P_liq']:.4f} / {a['late_P_vap']:.4f} "
             f"({a['P_sat']:.4f}) | {float(res['wall']):.0f} |"
         )

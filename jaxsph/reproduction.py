@@ -742,8 +742,8 @@ def analyse_spinodal(res: dict[str, Any]) -> dict[str, Any]:
 def phase_balance(a: dict[str, Any], rho0: float = 0.5) -> dict[str, float]:
     """Late phase split against the lever rule, and the pressures of both phases.
 
-    - ``late_liquid_fraction``: liquid particle (= mass) fraction at the end of the run;
-      ``lever_liquid_fraction``: the lever-rule value at T0 (sheet §6);
+    - ``lever_liquid_fraction``: the lever-rule value at T0 (sheet §6), to compare with the
+      run's ``liquid_fraction_end``;
     - ``split_rho_vap``: the vapour density that volume conservation forces at the measured
       split and liquid density (:func:`~jaxsph.analysis.thermo.vapour_density_from_fraction`);
     - ``late_P_liq``, ``late_P_vap``: EOS pressures of the late median densities at the late
@@ -752,7 +752,7 @@ def phase_balance(a: dict[str, Any], rho0: float = 0.5) -> dict[str, float]:
     not chemical (Maxwell) equilibrium: the vapour density is then set by the split.
     """
     T0 = a["T0"]
-    out = {"late_liquid_fraction": a["liquid_fraction_end"]}
+    out: dict[str, float] = {}
     if T0 >= T_C:
         return out
     rho_v, rho_l, P_sat = _thermo.binodal(T0)
@@ -995,17 +995,7 @@ def main_rows(
                 "",
             ]
         )
-        for f in a["paper_interval_fits"]:
-            name = "ξ_l" if f["phase"] == "l" else "ξ_v"
-            rows.append(
-                [
-                    f"T0=0.8 {label}: α({name}), t ∈ [{fmt(f['lo'])}, {fmt(f['hi'])}]",
-                    _pm(f["paper"], f["paper_err"]),
-                    _pm(f["ours"], f["ours_err"]),
-                    diff(f["ours"], f["paper"]),
-                    _interval_note(f, a),
-                ]
-            )
+        rows.extend(_interval_rows(f"T0=0.8 {label}", a))
         tl = a["late_T_mean"]
         if a["thermostat"]:
             rho_v, rho_l, _ = _thermo.binodal(0.8)
@@ -1034,8 +1024,8 @@ def main_rows(
                     [
                         "T0=0.8 with thermostat: vapour mass fraction at t_end",
                         f"{fmt(1 - a['lever_liquid_fraction'], 3)} (lever rule at 0.8)",
-                        fmt(1 - a["late_liquid_fraction"], 3),
-                        diff(1 - a["late_liquid_fraction"], 1 - a["lever_liquid_fraction"]),
+                        fmt(1 - a["liquid_fraction_end"], 3),
+                        diff(1 - a["liquid_fraction_end"], 1 - a["lever_liquid_fraction"]),
                         "volume conservation at this split and the late ρ_liq forces ρ_vap = "
                         f"{fmt(a['split_rho_vap'], 4)}; the liquid fraction changed by "
                         f"{a['late_liquid_fraction_drift']:+.4f} over the late window",
@@ -1102,17 +1092,7 @@ def main_rows(
                         "",
                     ]
                 )
-            for f in a["paper_interval_fits"]:
-                name = "ξ_l" if f["phase"] == "l" else "ξ_v"
-                rows.append(
-                    [
-                        f"T0={T0:g}: α({name}), t ∈ [{fmt(f['lo'])}, {fmt(f['hi'])}]",
-                        _pm(f["paper"], f["paper_err"]),
-                        _pm(f["ours"], f["ours_err"]),
-                        diff(f["ours"], f["paper"]),
-                        _interval_note(f, a),
-                    ]
-                )
+            rows.extend(_interval_rows(f"T0={T0:g}", a))
         rows.append(
             [
                 f"T0={T0:g}: E_kin peak (time)",
@@ -1160,6 +1140,23 @@ def main_rows(
                 _nucleation_text(a11, analyses),
                 "–",
                 f"E_kin still growing at t_end: {fmt(a11['E_kin_growing_at_end'])}",
+            ]
+        )
+    return rows
+
+
+def _interval_rows(prefix: str, a: dict[str, Any]) -> list[list[str]]:
+    """Main-table rows of the growth exponents fitted over the paper's intervals."""
+    rows = []
+    for f in a["paper_interval_fits"]:
+        name = "ξ_l" if f["phase"] == "l" else "ξ_v"
+        rows.append(
+            [
+                f"{prefix}: α({name}), t ∈ [{fmt(f['lo'])}, {fmt(f['hi'])}]",
+                _pm(f["paper"], f["paper_err"]),
+                _pm(f["ours"], f["ours_err"]),
+                diff(f["ours"], f["paper"]),
+                _interval_note(f, a),
             ]
         )
     return rows
@@ -1716,7 +1713,7 @@ def _discussion(conduction, analyses, scale, rows=()) -> list[str]:
         )
     if a is not None and "split_rho_vap" in a:
         out.append(
-            f"- Phase split (T0 = 0.8, thermostat): {100 * a['late_liquid_fraction']:.1f}% of "
+            f"- Phase split (T0 = 0.8, thermostat): {100 * a['liquid_fraction_end']:.1f}% of "
             f"the particles are liquid at t_end against {100 * a['lever_liquid_fraction']:.1f}% "
             "by the lever rule. At that split and the late ρ_liq, volume conservation gives "
             f"ρ_vap = {a['split_rho_vap']:.4f} (measured median {a['late_rho_med_vap']:.4f}): "
