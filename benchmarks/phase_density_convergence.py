@@ -5,11 +5,11 @@
 The study in the issue #4 note: ``--n 2000 --t-end 40``, ``--n 4000 --t-end 10``,
 ``--n 8000 --t-end 10`` and ``--n 2000 --n-ngb 48 --t-end 20`` into one DIR.
 
-Runs the small scale's spinodal set-up (2D, rho0 = 0.5, N_ngb = 30, adaptive dt) at each N and
-prints the late median liquid and vapour densities beside the binodal (1.457, 0.0717), the liquid
-mass fraction beside the lever rule, the vapour density that volume conservation forces at that
-split, and the EOS pressures of both phases beside P_sat. Each run is saved to
-DIR/N<n>_ngb<k>_t<t>.npz; ``--table-only`` prints the table of every run saved in DIR.
+Runs the small scale's spinodal set-up (2D, rho0 = 0.5, N_ngb = 30, adaptive dt) at each N as
+a ``jaxsph run`` into DIR/N<n>_ngb<k>_t<t>/ and prints the late median liquid and vapour
+densities beside the binodal (1.457, 0.0717), the liquid mass fraction beside the lever rule,
+the vapour density that volume conservation forces at that split, and the EOS pressures of both
+phases beside P_sat. ``--table-only`` prints the table of every run in DIR.
 """
 
 from __future__ import annotations
@@ -44,37 +44,37 @@ def main(argv=None) -> int:
     def log(msg):
         print(f"[{time.strftime('%H:%M:%S')}] {msg}", flush=True)
 
-    base = rp.SCALES["small"].spinodal
+    small = rp.SCALES["small"]
+    plan = dataclasses.replace(small.spinodal, dim=args.dim, n_ngb=args.n_ngb)
     for n in args.n:
-        path = args.out / f"N{n}_ngb{args.n_ngb:g}_t{args.t_end:g}.npz"
-        if args.table_only or path.exists():
+        name = f"N{n}_ngb{args.n_ngb:g}_t{args.t_end:g}"
+        if args.table_only or (args.out / name / "run.json").exists():
             continue
-        plan = dataclasses.replace(base, dim=args.dim, n=n, n_ngb=args.n_ngb, t_end=args.t_end)
-        log(f"N = {n}: {args.dim}D, N_ngb = {args.n_ngb}, T0 = {args.T0}, t_end = {args.t_end}")
-        res = rp.run_spinodal(plan, args.T0, True, args.t_end, args.dtype, log)
-        res.update(n_ngb=args.n_ngb, dim=args.dim, rho0=plan.rho0)
-        res["meta"] = dataclasses.asdict(
-            rp.Experiment(f"N{n}", "spinodal", True, n=n, T0=args.T0, t_end=args.t_end)
+        scale = dataclasses.replace(
+            small, dtype=args.dtype, spinodal=dataclasses.replace(plan, n=n, t_end=args.t_end)
         )
-        rp.save_result(path, res)
-        log(f"N = {n}: {res['wall']:.0f} s, {int(res['step'][-1])} steps, error {res['error']!r}")
+        exp = rp.Experiment(name, "spinodal", True, T0=args.T0, t_end=args.t_end)
+        log(f"N = {n}: {args.dim}D, N_ngb = {args.n_ngb}, T0 = {args.T0}, t_end = {args.t_end}")
+        rec = rp.run_experiment(scale, exp, args.out, log=log)
+        log(f"N = {n}: {rec.wall:.0f} s, {rec.status} {rec.message}")
 
     print(
         "| N | N_ngb | t_last | median ρ_liq | median ρ_vap | liquid fraction (lever) |"
         " ρ_vap from split | P_liq / P_vap (P_sat) | wall s |"
     )
     print("|---|---|---|---|---|---|---|---|---|")
-    for path in sorted(args.out.glob("N*_ngb*_t*.npz")):
-        res = rp.load_result(path)
-        a = rp.analyse_spinodal(res)
+    for name, rec in rp.load_results(args.out).items():
+        if not name.startswith("N") or not len(rec.series.get("time", ())):
+            continue
+        a = rp.analyse_spinodal(rec)
         if "split_rho_vap" not in a:
             continue
         print(
-            f"| {int(res['meta']['n'])} | {float(res['n_ngb']):g} | {a['t_last']:.1f} | "
+            f"| {int(rec.params['n'])} | {float(rec.params['n_ngb']):g} | {a['t_last']:.1f} | "
             f"{a['late_rho_med_liq']:.4f} | {a['late_rho_med_vap']:.4f} | "
             f"{a['liquid_fraction_end']:.3f} ({a['lever_liquid_fraction']:.3f}) | "
             f"{a['split_rho_vap']:.4f} | {a['late_P_liq']:.4f} / {a['late_P_vap']:.4f} "
-            f"({a['P_sat']:.4f}) | {float(res['wall']):.0f} |"
+            f"({a['P_sat']:.4f}) | {rec.wall:.0f} |"
         )
     return 0
 

@@ -5,8 +5,10 @@
 
 Scales: ``tiny`` (a smoke test of a few steps), ``small`` (2D; about 20 min on two CPU cores),
 ``large`` (the paper's 3D set-up, N = 1e5, N_ngb = 250, fixed dt = 1e-4; meant for a GPU).
-Writes DIR/report.md, DIR/figures/*.png and DIR/data/<experiment>.npz (the collected series;
-an interrupted run resumes from them unless ``--fresh``). See :mod:`jaxsph.reproduction`.
+Each experiment is a ``jaxsph run`` into DIR/<experiment>/ (snapshots, series.csv, checkpoint,
+run.json; ``jaxsph analyze`` and ``jaxsph run --restart`` work on it); DIR/report.md and
+DIR/figures/*.png compare them with the paper. Finished runs are read back and cut runs
+continued unless ``--fresh``. See :mod:`jaxsph.reproduction`.
 """
 
 from __future__ import annotations
@@ -24,7 +26,7 @@ def main(argv=None) -> int:
     ap.add_argument("--only", nargs="*", default=None, help="experiment names (see --list)")
     ap.add_argument("--list", action="store_true", help="list the experiments and exit")
     ap.add_argument("--fresh", action="store_true", help="rerun experiments already saved")
-    ap.add_argument("--report-only", action="store_true", help="rebuild the report from DIR/data")
+    ap.add_argument("--report-only", action="store_true", help="rebuild the report from DIR")
     ap.add_argument(
         "--budget-min",
         type=float,
@@ -46,11 +48,11 @@ def main(argv=None) -> int:
             print(f"{exp.name:24s} {exp.kind:10s} t_end = {exp.t_end:g}")
         return 0
     if args.report_only:
-        results = rp.load_results(args.out)
-        wall = rp.run_wall(args.out)
-        if wall is None:  # no record of the run: the sum of the experiments' own times
-            wall = sum(float(r.get("wall", 0.0)) for r in results.values())
-        print(rp.write_report(results, args.out, scale, wall))
+        records = rp.load_results(args.out)
+        wall = rp.run_info(args.out).get("wall_s")
+        if wall is None:  # no record of the whole: the sum of the runs' own wall times
+            wall = sum(r.wall for r in records.values() if r.wall == r.wall)
+        print(rp.write_report(records, args.out, scale, wall))
         return 0
 
     def log(msg: str) -> None:

@@ -13,12 +13,13 @@ import json
 import math
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from jaxsph import analysis
 from jaxsph.io import SnapshotError, list_snapshots, read_series, read_snapshot, series_path
+from jaxsph.state import kinetic_energy
 
 REPORT_NAME = "report.md"
 CONDUCTION_SCENES = ("conduction", "conduction-dynamic")
@@ -26,6 +27,13 @@ CONDUCTION_SCENES = ("conduction", "conduction-dynamic")
 
 # ---------------------------------------------------------------------------------------------
 # Diagnostics of one output
+
+
+class _Particles(NamedTuple):
+    """The two fields :func:`jaxsph.state.kinetic_energy` reads."""
+
+    mass: np.ndarray
+    vel: np.ndarray
 
 
 def diagnostics(pos, vel, mass, u, rho, T, box, b=0.5) -> dict[str, float]:
@@ -38,7 +46,7 @@ def diagnostics(pos, vel, mass, u, rho, T, box, b=0.5) -> dict[str, float]:
     rho_t = analysis.rho_threshold(b)
     stats = analysis.phase_stats(rho, T, rho_t)
     xi_l, xi_v = analysis.characteristic_lengths(pos, rho, box, rho_t)
-    e_kin = analysis.kinetic_energy(mass, vel)
+    e_kin = float(kinetic_energy(_Particles(mass, vel)))
     e_int = float(np.sum(mass * u))
     return {
         "E_kin": e_kin,
@@ -195,13 +203,16 @@ def _both_phases(table) -> np.ndarray:
 
 
 def _markers(table, b=0.5) -> dict[str, float]:
-    """t_D (first rho_max > rho_c) and t_xi (minimum of xi_v while both phases exist)."""
-    t = table["time"]
-    out = {"t_D": analysis.demixing_time(t, table["rho_max"], analysis.rho_threshold(b))}
-    both = _both_phases(table)
-    if np.any(both):
-        out["t_xi"] = analysis.xi_minimum_time(t[both], table["xi_v"][both])
-    return {k: v for k, v in out.items() if math.isfinite(v)}
+    """t_D and t_xi of :func:`jaxsph.analysis.demixing_markers` (the finite ones)."""
+    t_D, t_xi = analysis.demixing_markers(
+        table["time"],
+        table["rho_max"],
+        table["xi_v"],
+        table["n_liq"],
+        table["n_vap"],
+        analysis.rho_threshold(b),
+    )
+    return {k: v for k, v in (("t_D", t_D), ("t_xi", t_xi)) if math.isfinite(v)}
 
 
 def _late_fits(table, start: float):
@@ -290,7 +301,7 @@ def _spinodal(outdir: Path, snaps, table, params):
         f"{_fmt(last['T_vap'])} |",
         f"| liquid fraction of particles | {_fmt(last['n_liq'] / len(snaps[-1].rho))} |",
         f"| xi_l, xi_v at the end | {_fmt(last['xi_l'])}, {_fmt(last['xi_v'])} |",
-        f"| t_D (first rho > rho_c), t_xi (min xi_v) | {_fmt(markers.get('t_D'))}, "
+        f"| t_D (rho_max reaches rho_c), t_xi (min xi_v) | {_fmt(markers.get('t_D'))}, "
         f"{_fmt(markers.get('t_xi'))} |",
         f"| growth exponent alpha_l, alpha_v after t_xi | {_fit_text(fit_l)}, {_fit_text(fit_v)} |",
     ]

@@ -5,13 +5,12 @@ import pytest
 
 from jaxsph.analysis import (
     binned_profile,
-    demixing_time,
-    kinetic_energy,
+    demixing_markers,
     phase_labels,
     phase_stats,
     rho_threshold,
-    xi_minimum_time,
 )
+from jaxsph.report import diagnostics
 
 
 def test_threshold_and_labels():
@@ -40,29 +39,29 @@ def test_phase_stats_empty_phase_is_nan():
     assert s["T_mean_vap"] == pytest.approx(0.8, rel=1e-15)
 
 
-def test_demixing_time():
-    # rho_max = 0.5 + t crosses 2/3 at t = 1/6; outputs every 0.1 -> first above at t = 0.2,
-    # and linear interpolation of a linear series is exact (to rounding, 1e-12).
-    t = np.arange(0.0, 1.0, 0.1)
-    rho_max = 0.5 + t
-    assert demixing_time(t, rho_max) == pytest.approx(0.2, abs=1e-15)
-    assert demixing_time(t, rho_max, interpolate=True) == pytest.approx(1 / 6, abs=1e-12)
-    assert np.isnan(demixing_time(t, np.full_like(t, 0.6)))
-
-
-def test_xi_minimum_time():
-    # xi_v = L at t = 0 (no liquid), then (t - 2)^2 + 0.1 sampled on a 0.25 grid: minimum at 2.
-    t = np.arange(0.0, 5.0, 0.25)
+def test_demixing_markers():
+    # rho_max = 0.5 + t crosses 2/3 at t = 1/6 between the outputs 0.1 and 0.2: linear
+    # interpolation of a linear series is exact (to rounding, 1e-12). xi_v = (t - 2)^2 + 0.1
+    # has its minimum at t = 2; the smaller xi_v at t = 0 (no liquid yet) must be ignored.
+    t = np.arange(0.0, 5.0, 0.1)
     xi = (t - 2.0) ** 2 + 0.1
-    xi[0], xi[1] = 1.0, np.nan
-    assert xi_minimum_time(t, xi) == 2.0
+    xi[0] = 0.0
+    n_liq = np.where(t > 0.15, 10, 0)
+    t_D, t_xi = demixing_markers(t, 0.5 + t, xi, n_liq, 100 - n_liq)
+    assert t_D == pytest.approx(1 / 6, abs=1e-12)
+    assert t_xi == pytest.approx(2.0, abs=1e-12)
+    never = demixing_markers(t, np.full_like(t, 0.6), xi, 0 * t, 100 + 0 * t)
+    assert np.isnan(never).all()
 
 
-def test_kinetic_energy():
+def test_diagnostics_kinetic_energy():
     # N = 10 particles, m = 0.5, |v|^2 = 1 + 4 + 4 = 9: E = 10 * 0.5 * 0.5 * 9 = 22.5 exactly.
     vel = np.tile([1.0, 2.0, -2.0], (10, 1))
-    assert kinetic_energy(0.5, vel) == 22.5
-    assert kinetic_energy(np.full(10, 0.5), vel) == 22.5
+    pos = np.random.default_rng(0).uniform(0, 1, (10, 3))
+    ones = np.ones(10)
+    d = diagnostics(pos, vel, np.full(10, 0.5), ones, ones, ones, 1.0)
+    assert d["E_kin"] == 22.5
+    assert d["E_tot"] == 22.5 + 5.0
 
 
 def test_binned_profile_of_linear_field():

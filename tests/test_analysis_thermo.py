@@ -59,8 +59,8 @@ def test_binodal_solves_maxwell_construction():
     # Equal P and g is the definition (sheet §6); double rounding of O(1) terms gives ~1e-15.
     T = TABLE[:, 0]
     rho_v, rho_l, P = binodal(T)
-    np.testing.assert_allclose(pressure(rho_v, T), P, rtol=1e-12, atol=0)
-    np.testing.assert_allclose(pressure(rho_l, T), P, rtol=1e-12, atol=0)
+    np.testing.assert_allclose(pressure(rho_v, T, 2.0, 0.5, 1.0), P, rtol=1e-12, atol=0)
+    np.testing.assert_allclose(pressure(rho_l, T, 2.0, 0.5, 1.0), P, rtol=1e-12, atol=0)
     np.testing.assert_allclose(gibbs(rho_v, T), gibbs(rho_l, T), rtol=0, atol=1e-12)
 
 
@@ -114,7 +114,7 @@ def test_binodal_edge_cases():
     # Deep quench T = 0.02 (P_sat ~ 1e-86): the log-P construction still balances g to 1e-12.
     rho_v, rho_l, P = binodal(0.02)
     assert gibbs(rho_v, 0.02) - gibbs(rho_l, 0.02) == pytest.approx(0.0, abs=1e-12)
-    assert pressure(rho_v, 0.02) == pytest.approx(P, rel=1e-12)
+    assert pressure(rho_v, 0.02, 2.0, 0.5, 1.0) == pytest.approx(P, rel=1e-12)
 
 
 def test_spinodal_roots():

@@ -1,6 +1,7 @@
 """Analysis of jaxsph runs: phase diagram, phase statistics, lengths, fits and figures.
 
-Pure numpy / scipy / matplotlib (no jax), usable from notebooks on snapshot arrays.
+numpy / scipy / matplotlib on snapshot arrays, usable from notebooks; the equation of state is
+:mod:`jaxsph.eos` (its functions are plain arithmetic and accept numpy arrays).
 """
 
 from .figures import plot_conduction_profiles as plot_conduction_profiles
@@ -18,12 +19,10 @@ from .lengths import characteristic_lengths as characteristic_lengths
 from .lengths import length_shift as length_shift
 from .lengths import nearest_other_phase_distance as nearest_other_phase_distance
 from .phases import binned_profile as binned_profile
-from .phases import demixing_time as demixing_time
-from .phases import kinetic_energy as kinetic_energy
+from .phases import demixing_markers as demixing_markers
 from .phases import phase_labels as phase_labels
 from .phases import phase_stats as phase_stats
 from .phases import rho_threshold as rho_threshold
-from .phases import xi_minimum_time as xi_minimum_time
 from .thermo import binodal as binodal
 from .thermo import binodal_curve as binodal_curve
 from .thermo import conduction_profile as conduction_profile

@@ -1,4 +1,4 @@
-"""Phase labels, per-phase statistics, time markers and binned profiles (sheet §9, §8).
+"""Phase labels, per-phase statistics, the t_D / t_xi markers and binned profiles (sheet §9, §8).
 
 A particle is liquid when rho_i > rho_t, with rho_t = rho_c = 1/(3b) = 2/3 in the paper's
 units, and vapour otherwise (sheet §9). Pure numpy; inputs are per-particle arrays.
@@ -10,12 +10,10 @@ import numpy as np
 
 __all__ = [
     "binned_profile",
-    "demixing_time",
-    "kinetic_energy",
+    "demixing_markers",
     "phase_labels",
     "phase_stats",
     "rho_threshold",
-    "xi_minimum_time",
 ]
 
 
@@ -54,37 +52,31 @@ def phase_stats(rho, T, rho_t=2.0 / 3.0):
     }
 
 
-def demixing_time(times, rho_max_series, rho_c=2.0 / 3.0, interpolate=False):
-    """t_D: the first output time at which max_i rho_i > rho_c (sheet §9); NaN if never.
+def demixing_markers(times, rho_max, xi_v, n_liq, n_vap, rho_c=2.0 / 3.0):
+    """(t_D, t_xi) of one run from its output series (sheet §9; paper Sec. III B).
 
-    With interpolate=True, t_D is the linear interpolation of rho_max(t) = rho_c between the
-    last output below and the first above (the first output itself if it is already above).
+    - t_D: when max_i rho_i first exceeds rho_c, linearly interpolated between the last output
+      below and the first above (the first output itself if it is already above);
+    - t_xi: the output time of the minimum of xi_v(t) over the outputs after t_D at which both
+      phases exist (n_liq > 0 and n_vap > 0).
+
+    Either is NaN when never reached. The one definition used by :mod:`jaxsph.report` and
+    :mod:`jaxsph.reproduction`.
     """
     t = np.asarray(times, dtype=np.float64)
-    r = np.asarray(rho_max_series, dtype=np.float64)
+    r = np.asarray(rho_max, dtype=np.float64)
     above = np.flatnonzero(r > rho_c)
     if above.size == 0:
-        return np.nan
+        return np.nan, np.nan
     k = int(above[0])
-    if not interpolate or k == 0:
-        return float(t[k])
-    w = (rho_c - r[k - 1]) / (r[k] - r[k - 1])
-    return float(t[k - 1] + w * (t[k] - t[k - 1]))
-
-
-def xi_minimum_time(times, xi_v):
-    """t_xi: the output time of the minimum of xi_v(t) (sheet §9); NaNs are ignored."""
+    t_D = float(t[k])
+    if k > 0:
+        t_D = float(t[k - 1] + (rho_c - r[k - 1]) / (r[k] - r[k - 1]) * (t[k] - t[k - 1]))
     xi = np.asarray(xi_v, dtype=np.float64)
-    if not np.any(np.isfinite(xi)):
-        return np.nan
-    return float(np.asarray(times, dtype=np.float64)[np.nanargmin(xi)])
-
-
-def kinetic_energy(mass, vel):
-    """E_kin = sum_i m_i |v_i|^2 / 2 (sheet §9); mass scalar or [N], vel [N, d]."""
-    vel = np.asarray(vel, dtype=np.float64)
-    v2 = np.sum(vel * vel, axis=-1) if vel.ndim > 1 else vel * vel
-    return float(0.5 * np.sum(np.asarray(mass, dtype=np.float64) * v2))
+    both = (np.asarray(n_liq) > 0) & (np.asarray(n_vap) > 0) & (t > t_D) & np.isfinite(xi)
+    if not np.any(both):
+        return t_D, np.nan
+    return t_D, float(t[both][np.argmin(xi[both])])
 
 
 def binned_profile(x, values, n_bins=50, box=1.0):

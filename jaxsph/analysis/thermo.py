@@ -7,7 +7,8 @@ Reduced units of the paper by default (a = 2, b = 1/2, k = 1; T_c = 32/27, rho_c
     spinodal:  k T = 2 a rho (1 - b rho)^2                                  ((dP/drho)_T = 0)
     binodal:   P(rho_v) = P(rho_l),  g(rho_v) = g(rho_l)                    (Maxwell construction)
 
-All functions accept a scalar T (returning floats) or an array of T (returning arrays).
+``critical_point`` and ``pressure`` are :mod:`jaxsph.eos`'s (``pressure`` takes a, b, k_B
+explicitly). All functions accept a scalar T (returning floats) or an array of T (arrays).
 """
 
 from __future__ import annotations
@@ -15,6 +16,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.optimize import brentq
 from scipy.special import erf
+
+from jaxsph.eos import critical_point, pressure
 
 __all__ = [
     "binodal",
@@ -28,16 +31,6 @@ __all__ = [
     "spinodal_curve",
     "spinodal_densities",
 ]
-
-
-def critical_point(a=2.0, b=0.5, k_B=1.0):
-    """(T_c, rho_c, P_c) = (8a/(27bk), 1/(3b), a/(27b^2)) (sheet §6)."""
-    return 8.0 * a / (27.0 * b * k_B), 1.0 / (3.0 * b), a / (27.0 * b * b)
-
-
-def pressure(rho, T, a=2.0, b=0.5, k_B=1.0):
-    """P = rho k T / (1 - b rho) - a rho^2 (paper Eq. 11)."""
-    return rho * k_B * T / (1.0 - b * rho) - a * rho * rho
 
 
 def gibbs(rho, T, a=2.0, b=0.5, k_B=1.0):
