@@ -56,8 +56,8 @@ class Config:
       equation, no drift, no neighbour rebuild (False).
     - ``bias_correction``: Dehnen & Aly self-contribution correction (sheet §2); None means on
       in 3D and off in 1D/2D where no constants are published.
-    - ``bias_dh_consistent``: include the correction's h-derivative in ∂ρ/∂h (False, as
-      Gadget-4; True makes the grad-h formalism exactly consistent).
+    - ``bias_dh_consistent``: include the correction's h-derivative in ∂ρ/∂h (True: the force
+      is then exactly −∇ of the energy; False is Gadget-4's, 8% of max |F| off at N_ngb = 40).
 
     **Time integration** (Eq. 13):
     - ``eta_acc, eta_courant, eta_u`` = (0.0025, 0.15, 0.1); ``eta_cond`` (0.05) is the
@@ -94,7 +94,7 @@ class Config:
     viscosity: bool = True
     fixed_particles: bool = False
     bias_correction: bool | None = None
-    bias_dh_consistent: bool = False
+    bias_dh_consistent: bool = True
     eta_acc: float = 0.0025
     eta_courant: float = 0.15
     eta_u: float = 0.1
@@ -141,6 +141,8 @@ class Config:
         _check(self.n_ngb > 1, "n_ngb", self.n_ngb, "> 1")
         if n is not None:
             _check(n > 0, "n", n, "> 0")
+            # 1D lists are searched over all pairs ([n, n] arrays; jax-md cells are 2D/3D)
+            _check(self.dim > 1 or n <= 20000, "n", n, "<= 20000 in dim = 1 (all-pairs search)")
             _check(self.n_ngb < n, "n_ngb", self.n_ngb, f"< the particle count n = {n}")
         _check(self.kappa >= 0, "kappa", self.kappa, ">= 0")
         _check(self.alpha >= 0, "alpha", self.alpha, ">= 0")

@@ -4,6 +4,10 @@ rho_i = sum_j m_j W(r_ij, h_i)                           (Eq. 5, j = i included)
 rho_i <- rho_i - eps(N_ngb) m_i W(0, h_i)                (Dehnen & Aly 2012, 3D only)
 V_d h_i^d rho_i = N_ngb m_bar                            (fixed kernel mass)
 f_i = [1 + h_i / (d rho_i) d rho_i / d h_i]^-1           (Eq. 7)
+
+d rho_i / d h_i is that of the corrected rho (self term included, ``bias_dh_consistent``, the
+default): the pressure force is then exactly -grad of sum m u along the isentropes
+(tests/test_force_gradient.py). Gadget-4 leaves the self term's derivative out of f.
 """
 
 from __future__ import annotations
@@ -15,6 +19,7 @@ import jax
 import jax.numpy as jnp
 
 from . import kernel
+from .batching import member_cond
 from .neighbours import PairList, map_blocks, pair_separations, row_values
 
 #: Dehnen & Aly (2012) C4 bias fit eps(N) = EPS_100 (N/100)^-ALPHA (sheet §2, 3D only).
@@ -68,9 +73,22 @@ def h_tolerance(cfg, dtype) -> float:
     return max(float(cfg.h_tol), 64.0 * float(jnp.finfo(dtype).eps))
 
 
-@functools.partial(jax.jit, static_argnames=("cfg", "iters", "extra_iters", "linearised"))
+@functools.partial(
+    jax.jit, static_argnames=("cfg", "iters", "extra_iters", "linearised", "batched")
+)
 def solve_h(
-    pos, mass, h0, pairs: PairList, box, n_ngb, cfg, h_cap, iters, extra_iters, linearised=False
+    pos,
+    mass,
+    h0,
+    pairs: PairList,
+    box,
+    n_ngb,
+    cfg,
+    h_cap,
+    iters,
+    extra_iters,
+    linearised=False,
+    batched=False,
 ):
     """Solve the fixed-kernel-mass condition for every h by bounded Newton steps in log h.
 
@@ -85,8 +103,11 @@ def solve_h(
 
     The pairs are summed block by block (``pairs``, a :class:`~jaxsph.neighbours.PairList`);
     the convergence decisions are global. Each Newton step is clipped to a factor 1.25 and h
-    is capped at ``h_cap`` (the neighbour list's reach). Returns a :class:`DensityResult`.
+    is capped at ``h_cap`` (the neighbour list's reach). ``batched``: under an ensemble
+    ``vmap``, the extra and full solves run only for members that need them
+    (:mod:`jaxsph.batching`). Returns a :class:`DensityResult`.
     """
+    cond = member_cond if batched else jax.lax.cond
     dim = pos.shape[1]
     r2s = [pair_separations(pos, b.idx, box, b.rows)[1] for b in pairs.blocks]
     target = n_ngb * jnp.mean(mass) / kernel.volume_factor(dim)
@@ -94,7 +115,7 @@ def solve_h(
     tol = h_tolerance(cfg, pos.dtype)
 
     def evaluate(h):
-        """(rho, exact d rho/dh for Newton, d rho/dh for f: Gadget-4 leaves the self term out)."""
+        """(rho, exact d rho/dh for Newton, d rho/dh for f: exact unless Gadget-4's is asked)."""
         rho, drho = map_blocks(
             lambda b, r2: summation(r2, b.mask, mass, b.idx, h, dim, b.rows), pairs, r2s
         )
@@ -125,7 +146,7 @@ def solve_h(
             r, _, d = evaluate(x)
             return x, r, d
 
-        h, rho, drho = jax.lax.cond(bad, more, lambda x: (x, rho, drho), h)
+        h, rho, drho = cond(bad, more, lambda x: (x, rho, drho), h)
         f = grad_h_factor(rho, drho, h, dim)
         return DensityResult(h=h, rho=rho, f=f, residual=jnp.abs(residual(h, rho)))
 
@@ -140,7 +161,7 @@ def solve_h(
         f = grad_h_factor(rho0, fdrho0, h0, dim)
         return DensityResult(h=h1, rho=target / h1**dim, f=f, residual=g * g)
 
-    return jax.lax.cond(ok, fast, lambda _: full(h1), None)
+    return cond(ok, fast, lambda _: full(h1), None)
 
 
 def nominal_h(rho, mass, n_ngb, dim):

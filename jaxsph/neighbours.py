@@ -32,15 +32,19 @@ Padding entries point to the particle itself and carry ``mask = False``.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import functools
 import math
+import warnings
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 from jax_md import partition, space
+
+from .batching import member_cond
 
 #: A further row block must cut the listed slots by at least this fraction.
 MIN_BLOCK_GAIN = 0.1
@@ -216,7 +220,7 @@ def use_cell_list(spec: NeighbourSpec, n: int, dim: int) -> bool:
     6), so for N <= :data:`BRUTE_FORCE_MAX_N` the cell list is kept only below that coverage.
     """
     cells = math.floor(spec.box / (spec.r_list + spec.skin))
-    if cells < 3:
+    if cells < 3 or dim == 1:  # jax-md cell lists are 2D/3D; a 1D run searches all pairs
         return False
     return n > BRUTE_FORCE_MAX_N or (3.0 / cells) ** dim <= 0.25
 
@@ -279,6 +283,15 @@ def _compact_jit(big_idx, pos, h, spec):
     return _compact(big_idx, pos, h, spec)
 
 
+@contextlib.contextmanager
+def quiet_jaxmd():
+    """jax-md's list scatters int64 counts into int32 buffers under x64 (harmless): keep its
+    FutureWarning from the user's notebook, only around jax-md's own calls."""
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", "scatter inputs have incompatible types", FutureWarning)
+        yield
+
+
 class NeighbourBuilder:
     """Holds the static jax-md function for one :class:`NeighbourSpec`."""
 
@@ -289,7 +302,8 @@ class NeighbourBuilder:
 
     def allocate(self, pos, h) -> Neighbours:
         """Build on the host (outside jit), sizing the jax-md list for ``pos``."""
-        big = self.fn.allocate(pos, extra_capacity=self.spec.extra_capacity)
+        with quiet_jaxmd():
+            big = self.fn.allocate(pos, extra_capacity=self.spec.extra_capacity)
         return self.compact(big, pos, h)
 
     def compact(self, big: partition.NeighborList, pos, h) -> Neighbours:
@@ -302,7 +316,8 @@ class NeighbourBuilder:
     def rebuild(self, nbrs: Neighbours, pos, h) -> Neighbours:
         """Rebuild both lists at ``pos`` (jit-safe); statistics and trouble flags accumulate."""
         forced = nbrs.big.set(reference_position=pos + 0.5 * self.spec.box)
-        big = self.fn.update(pos, forced)
+        with quiet_jaxmd():  # traced once per compiled step
+            big = self.fn.update(pos, forced)
         packed = _compact(big.idx, pos, h, self.spec)
         return self._packed(
             big,
@@ -334,16 +349,18 @@ class NeighbourBuilder:
             counts=counts,
         )
 
-    def update(self, nbrs: Neighbours, pos, h) -> Neighbours:
+    def update(self, nbrs: Neighbours, pos, h, *, batched: bool = False) -> Neighbours:
         """Rebuild if any particle moved > skin/2 or any h grew by > margin/2 (jit-safe).
 
-        ``h`` is the predicted smoothing length of this step."""
+        ``h`` is the predicted smoothing length of this step; ``batched``: the step runs under
+        an ensemble ``vmap`` (rebuild only when a member needs it, see :mod:`jaxsph.batching`)."""
         spec = self.spec
         d = minimum_image(pos - nbrs.ref_pos, spec.box)
         moved = jnp.max(jnp.sum(d * d, axis=1)) > (0.5 * spec.skin) ** 2
         grew = jnp.any(h > nbrs.h_ref * (1.0 + 0.5 * spec.margin))
         rebuild = jax.jit(self.rebuild)  # named in the jaxpr: "rebuild"
-        return jax.lax.cond(moved | grew, lambda: rebuild(nbrs, pos, h), lambda: nbrs)
+        cond = member_cond if batched else jax.lax.cond
+        return cond(moved | grew, lambda: rebuild(nbrs, pos, h), lambda: nbrs)
 
 
 def block_width(count, multiplier: float) -> int:

@@ -26,32 +26,27 @@ from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any, NamedTuple
 
-import h5py
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from jaxsph import __version__, report
-from jaxsph.config import Config, ConfigError
-from jaxsph.density import nominal_h
-from jaxsph.errors import H_SOLVE, SimulationError, Status
-from jaxsph.integrate import Carry, Simulation, advance, setup
+from jaxsph.config import ConfigError
+from jaxsph.errors import SimulationError
 from jaxsph.io import (
-    CheckpointError,
     SeriesWriter,
     list_snapshots,
-    load_checkpoint,
     save_checkpoint,
     snapshot_path,
     write_snapshot,
 )
 from jaxsph.io.atomic import atomic_write_bytes
-from jaxsph.io.checkpoints import FORMAT_NAME
 from jaxsph.io.series import REQUIRED_COLUMNS
-from jaxsph.neighbours import NeighbourSpec
+from jaxsph.restore import capacity, read_checkpoint_meta, restore
 from jaxsph.scenes import registry
 from jaxsph.scenes.registry import SceneSetup
-from jaxsph.state import State
+from jaxsph.simulation import Simulation, advance, setup
+from jaxsph.step import Carry
 
 KERNEL = "wendland_c4"
 CHECKPOINT_NAME = "checkpoint.hdf5"
@@ -117,7 +112,8 @@ def run_scene(
     progress: ProgressFn | None = None,
 ) -> list[RunResult]:
     """Run the registered ``scene`` with resolved ``params`` (see ``scenes.resolve``) into
-    ``outdir``; a sweep runs its members one after another into subdirectories.
+    ``outdir``; a sweep runs its members into subdirectories, one after another or, with
+    ``batched``, as one ensemble (:mod:`jaxsph.batched_run`).
 
     **Returns:** one :class:`RunResult` per run (one, or one per sweep member).
     """
@@ -132,7 +128,12 @@ def run_scene(
         outdir / SWEEP_INFO_NAME,
         {"scene": scene, "parameters": _jsonable(params), "members": [m for m, _ in members]},
     )
-    results = [_build_and_run(spec, p, outdir / m, progress) for m, p in members]
+    if params.get("batched"):
+        from jaxsph.batched_run import run_members  # noqa: PLC0415 (engine import deferred)
+
+        results = run_members(scene, spec, members, outdir, progress)
+    else:
+        results = [_build_and_run(spec, p, outdir / m, progress) for m, p in members]
     report.analyze_sweep(outdir)
     return results
 
@@ -153,26 +154,30 @@ def run(
 ) -> RunResult:
     """Run ``scene`` from t = 0 into a new output directory ``outdir``; ``started`` is the
     ``time.perf_counter()`` the wall time counts from (default: now)."""
+    ctx = new_context(scene, outdir, progress, started)
+    sim, carry = setup(scene.config, scene.pos, scene.mass, u=scene.u, T=scene.T, dtype=ctx.dtype)
+    write_output(ctx, 0, sim, carry)
+    return _drive(ctx, sim, carry, 0)
+
+
+def new_context(scene: SceneSetup, outdir, progress=None, started=None) -> _Context:
+    """The output context of a new run of ``scene`` in ``outdir`` (refused if it holds a run);
+    writes ``run.json`` with status "running"."""
     outdir = Path(outdir)
-    dtype = _dtype(scene.dtype)
     _refuse_existing(outdir)
-    started = _time.perf_counter() if started is None else started
     params = _jsonable(scene.parameters)
-    _write_run_info(outdir, scene.name, params, status="running")
-    sim, carry = setup(scene.config, scene.pos, scene.mass, u=scene.u, T=scene.T, dtype=dtype)
-    ctx = _Context(
+    write_run_info(outdir, scene.name, params, status="running")
+    return _Context(
         outdir=outdir,
         scene=scene.name,
         params=params,
         times=output_times(scene.t_end, scene.out_every),
-        dtype=dtype,
+        dtype=_dtype(scene.dtype),
         wall_before=0.0,
-        started=started,
+        started=_time.perf_counter() if started is None else started,
         series=SeriesWriter(outdir, SERIES_COLUMNS),
         progress=progress,
     )
-    _write_output(ctx, 0, sim, carry)
-    return _drive(ctx, sim, carry, 0)
 
 
 def restart(outdir, *, t_end: float | None = None, progress: ProgressFn | None = None):
@@ -207,7 +212,7 @@ def restart_run(outdir, *, t_end: float | None = None, progress: ProgressFn | No
         stale.unlink()
     series = SeriesWriter(outdir, SERIES_COLUMNS)
     series.truncate_after(int(carry.state.step))
-    _write_run_info(outdir, scene, params, status="running")
+    write_run_info(outdir, scene, params, status="running")
     ctx = _Context(
         outdir=outdir,
         scene=scene,
@@ -232,13 +237,18 @@ def _drive(ctx: _Context, sim: Simulation, carry: Carry, index: int) -> RunResul
     try:
         for k in range(index + 1, len(ctx.times)):
             target = float(np.asarray(ctx.times[k], dtype=ctx.dtype))
-            sim, carry = advance_with_retry(sim, carry, target)
-            _write_output(ctx, k, sim, carry)
+            sim, carry = advance(sim, carry, target)
+            write_output(ctx, k, sim, carry)
             if ctx.progress is not None:
                 ctx.progress(float(carry.state.time), int(carry.state.step), t_end)
     except SimulationError as err:
-        _write_run_info(ctx.outdir, ctx.scene, ctx.params, status="failed", message=str(err))
+        write_run_info(ctx.outdir, ctx.scene, ctx.params, status="failed", message=str(err))
         raise
+    return finish(ctx, carry)
+
+
+def finish(ctx: _Context, carry: Carry) -> RunResult:
+    """Mark the run finished in ``run.json`` and write its report."""
     result = RunResult(
         outdir=ctx.outdir,
         n=int(carry.state.pos.shape[0]),
@@ -247,39 +257,9 @@ def _drive(ctx: _Context, sim: Simulation, carry: Carry, index: int) -> RunResul
         wall_s=ctx.wall(),
         outputs=len(ctx.times),
     )
-    _write_run_info(ctx.outdir, ctx.scene, ctx.params, status="finished", result=result)
+    write_run_info(ctx.outdir, ctx.scene, ctx.params, status="finished", result=result)
     report.analyze(ctx.outdir, wall_s=result.wall_s)
     return result
-
-
-def advance_with_retry(sim: Simulation, carry: Carry, target: float, retries: int = 2):
-    """:func:`~jaxsph.integrate.advance`, redone from ``carry`` with larger neighbour lists
-    when it fails.
-
-    Workaround: a step that both overflows a neighbour list and fails (the dropped pairs make
-    the h solve fail) is reported as a numerical failure, because the engine keeps the old,
-    unflagged list on failure, so ``advance`` does not regrow and redo the chunk itself. The
-    redo is deterministic, so restarts stay bitwise equal. A failure that persists with larger
-    lists is raised, as is any failure other than the h solve's.
-    """
-    for attempt in range(retries + 1):
-        try:
-            return advance(sim, carry, target)
-        except SimulationError as err:
-            if attempt == retries or not err.code & H_SOLVE:
-                raise
-            sim = regrown(sim, carry)
-            carry = carry._replace(nbrs=sim.fresh_neighbours(carry.state))
-    raise AssertionError("unreachable")
-
-
-def regrown(sim: Simulation, carry: Carry) -> Simulation:
-    """A simulation with more room in both neighbour lists (jax-md dense and compact: every
-    row block 1.25 times wider, with 1.25 times the rows above each block boundary)."""
-    spec = sim.spec
-    extra = max(16, 2 * spec.extra_capacity, int(carry.nbrs.big.max_occupancy) // 2)
-    bigger = spec.widened(1.25, sim.n).grown(extra_capacity=extra)
-    return Simulation(sim.cfg, bigger, sim.n)
 
 
 def snapshot_parameters(scene: str, params: Mapping[str, Any]) -> dict[str, Any]:
@@ -287,7 +267,7 @@ def snapshot_parameters(scene: str, params: Mapping[str, Any]) -> dict[str, Any]
     return {**params, "scene": scene, "version": __version__, "kernel": KERNEL}
 
 
-def _write_output(ctx: _Context, index: int, sim: Simulation, carry: Carry) -> None:
+def write_output(ctx: _Context, index: int, sim: Simulation, carry: Carry) -> None:
     """Snapshot ``index``, its series row, then the checkpoint (in that order)."""
     s = jax.device_get(carry.state)
     cfg = sim.cfg
@@ -321,96 +301,6 @@ def _write_output(ctx: _Context, index: int, sim: Simulation, carry: Carry) -> N
         config={"scene": ctx.scene, "parameters": ctx.params},
         extra={"output_index": index, "time": float(s.time), "wall_s": ctx.wall()},
     )
-
-
-# ---------------------------------------------------------------------------------------------
-# Checkpoint restore
-
-
-def capacity(sim: Simulation, carry: Carry) -> dict[str, Any]:
-    """Neighbour sizes a restart needs to rebuild the same compiled step."""
-    big = carry.nbrs.big
-    return {
-        "n": int(sim.n),
-        "spec": dataclasses.asdict(sim.spec),
-        "max_occupancy": int(big.max_occupancy),
-        "cell_list_capacity": big.cell_list_capacity,
-    }
-
-
-def read_checkpoint_meta(path) -> dict[str, Any]:
-    """The JSON parts (config, capacity, extra) of a checkpoint, without its arrays.
-
-    Raises :class:`CheckpointError` with a one-line message for a missing, truncated or foreign
-    file.
-    """
-    path = Path(path)
-    if not path.is_file():
-        raise CheckpointError(f"{path}: no such checkpoint file; pass a run's output directory")
-    if not h5py.is_hdf5(path):
-        raise CheckpointError(f"{path}: not an HDF5 file; pass a checkpoint written by jaxsph")
-    try:
-        with h5py.File(path, "r") as f:
-            fmt = f.attrs.get("format")
-            fmt = fmt.decode() if isinstance(fmt, bytes) else fmt
-            if fmt != FORMAT_NAME:
-                raise CheckpointError(f"{path}: not a jaxsph checkpoint (no format mark)")
-            meta = {k: json.loads(f.attrs[k]) for k in ("config", "capacity", "extra")}
-            leaves = f["state"]
-            meta["leaf_dtypes"] = [leaves[f"leaf_{i:05d}"].dtype for i in range(len(leaves))]
-    except CheckpointError:
-        raise
-    except (OSError, KeyError, ValueError) as err:
-        reason = str(err).splitlines()[0] if str(err) else type(err).__name__
-        raise CheckpointError(
-            f"{path}: unreadable checkpoint, probably truncated ({reason})"
-        ) from None
-    try:
-        meta["config"]["scene"], meta["config"]["parameters"]["dtype"]
-        NeighbourSpec(**meta["capacity"]["spec"])
-        int(meta["extra"]["output_index"])
-    except (KeyError, TypeError) as err:
-        raise CheckpointError(f"{path}: not a jaxsph run checkpoint (lacks {err})") from None
-    return meta
-
-
-def restore(path, meta: Mapping[str, Any], cfg: Config, dtype):
-    """(sim, carry, checkpoint) rebuilt from ``path`` with the saved neighbour spec and list."""
-    cap = meta["capacity"]
-    if np.dtype(meta["leaf_dtypes"][0]) != np.dtype(dtype):
-        raise CheckpointError(
-            f"{path}: positions are {meta['leaf_dtypes'][0]} but the run's dtype is "
-            f"{np.dtype(dtype)}; the checkpoint does not belong to this run"
-        )
-    sim = Simulation(cfg, NeighbourSpec(**cap["spec"]), int(cap["n"]))
-    ck = load_checkpoint(path, _template_carry(sim, cap, meta["leaf_dtypes"]))
-    return sim, ck.state, ck
-
-
-def _template_carry(sim: Simulation, cap: Mapping[str, Any], leaf_dtypes) -> Carry:
-    """A Carry of the saved tree structure: scalar placeholders of the stored leaf dtypes, the
-    row blocks of this simulation's spec and a jax-md list of its builder with the saved static
-    capacities."""
-    n, dim, box = sim.n, sim.cfg.dim, sim.cfg.box
-    dtype = jnp.dtype(leaf_dtypes[0])
-    rng = np.random.default_rng(0)
-    pos = jnp.asarray(rng.uniform(0.0, box, (n, dim)), dtype)
-    h = jnp.full((n,), nominal_h(1.0, box**dim / n, sim.cfg.n_ngb, dim), dtype)
-    nbrs = sim.builder.allocate(pos, h)  # the tree structure of this spec's row blocks
-    big = dataclasses.replace(
-        nbrs.big,
-        max_occupancy=int(cap["max_occupancy"]),
-        cell_list_capacity=cap["cell_list_capacity"],
-    )
-    nbrs = nbrs._replace(big=big)
-    like = Carry(State(*[0] * len(State._fields)), nbrs, Status(*[0] * len(Status._fields)))
-    leaves, treedef = jax.tree_util.tree_flatten(like)
-    if len(leaves) != len(leaf_dtypes):
-        raise CheckpointError(
-            f"checkpoint holds {len(leaf_dtypes)} arrays, this jaxsph's run state has "
-            f"{len(leaves)}; restart with the jaxsph version that wrote it"
-        )
-    return jax.tree_util.tree_unflatten(treedef, [np.zeros((), d) for d in leaf_dtypes])
 
 
 def _require_restartable(t_end: float, t_now: float) -> None:
@@ -479,7 +369,7 @@ def _read_json(path: Path):
         raise OutputError(f"{path}: unreadable ({err}); not a jaxsph output directory") from None
 
 
-def _write_run_info(outdir: Path, scene: str, params, *, status: str, result=None, message=None):
+def write_run_info(outdir: Path, scene: str, params, *, status: str, result=None, message=None):
     info = {"scene": scene, "parameters": params, "version": __version__, "status": status}
     if result is not None:
         info.update(n=result.n, steps=result.steps, time=result.time, wall_s=result.wall_s)
@@ -490,13 +380,11 @@ def _write_run_info(outdir: Path, scene: str, params, *, status: str, result=Non
 
 __all__ = [
     "CHECKPOINT_NAME",
-    "advance_with_retry",
     "OutputError",
     "RunResult",
     "capacity",
     "output_times",
     "read_checkpoint_meta",
-    "regrown",
     "restart",
     "restart_run",
     "restore",

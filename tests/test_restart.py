@@ -4,10 +4,11 @@ import math
 import shutil
 
 import h5py
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxsph import errors, integrate, run, scenes
+from jaxsph import errors, integrate, scenes
 from jaxsph.cli import main
 from jaxsph.errors import SimulationError
 from jaxsph.io import list_snapshots, read_series, read_snapshot
@@ -101,28 +102,42 @@ def test_checkpoint_holds_carry_key_spec_and_config(runs):
 
 
 def test_a_failed_h_solve_is_redone_with_larger_lists(monkeypatch):
-    """The driver's workaround for a neighbour overflow hidden behind an h-solve failure."""
+    """``advance`` redoes a chunk whose h solve failed with wider lists (pairs dropped by a full
+    list can fail the solve before the overflow flag is seen); the redone run equals a run that
+    never failed, and other failures are raised at once."""
     scene = scenes.get_scene("spinodal")
     data = scene.build(scenes.resolve(scene, {**TINY, "t_end": 4e-3}))
     sim, carry = integrate.setup(data.config, data.pos, data.mass, T=data.T)
-    calls = []
+    _, plain = integrate.advance(sim, carry, 2e-3)
+    real = integrate.Simulation.chunk_fn
+    specs = []
 
-    def fake_advance(sim, carry, target, code=errors.H_SOLVE):
-        calls.append(sim.spec)
-        if len(calls) == 1:
-            raise SimulationError("h", code=code, step=1, time=0.0, count=1, particles=[0])
-        return sim, carry
+    def failing_once(code):
+        def chunk_fn(self, n_steps):
+            specs.append(self.spec)
+            fn = real(self, n_steps)
+            if len(specs) > 1:
+                return fn
 
-    monkeypatch.setattr(run, "advance", fake_advance)
-    new_sim, new_carry = run.advance_with_retry(sim, carry, 2e-3)
-    assert calls[0] == sim.spec and calls[1] == new_sim.spec
+            def failed(c, p, t):
+                out = fn(c, p, t)
+                return out._replace(status=out.status._replace(code=jnp.asarray(code)))
+
+            return failed
+
+        return chunk_fn
+
+    monkeypatch.setattr(integrate.Simulation, "chunk_fn", failing_once(errors.H_SOLVE))
+    new_sim, new_carry = integrate.advance(sim, carry, 2e-3)
+    assert specs[0] == sim.spec and specs[1] == new_sim.spec
     assert new_sim.spec.k_max == math.ceil(1.25 * sim.spec.k_max)
     assert new_sim.spec.extra_capacity >= 16 and new_sim.spec.r_list == sim.spec.r_list
-    assert new_carry.nbrs.pairs.blocks[-1].idx.shape[1] == new_sim.spec.k_max
-    np.testing.assert_array_equal(new_carry.state.pos, carry.state.pos)
+    # the same physics on a wider list: only the summation order of padded slots can differ
+    np.testing.assert_allclose(new_carry.state.pos, plain.state.pos, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(new_carry.state.u, plain.state.u, rtol=1e-12)
 
-    calls.clear()
-    monkeypatch.setattr(run, "advance", lambda s, c, t: fake_advance(s, c, t, errors.TIMESTEP))
+    specs.clear()
+    monkeypatch.setattr(integrate.Simulation, "chunk_fn", failing_once(errors.TIMESTEP))
     with pytest.raises(SimulationError):
-        run.advance_with_retry(sim, carry, 2e-3)
-    assert len(calls) == 1  # other failures are not retried
+        integrate.advance(sim, carry, 2e-3)
+    assert len(specs) == 1  # other failures are not retried

@@ -132,6 +132,7 @@ _DESCRIBE = {
     "optional_bool": "true, false or none",
     "str": "a string",
     "floats": "a comma-separated list of numbers",
+    "ints": "a comma-separated list of integers",
 }
 
 
@@ -179,7 +180,8 @@ def _to_bool(key, value, kind="bool"):
     raise _bad(key, value, kind)
 
 
-def _to_floats(key, value):
+def _to_floats(key, value, kind="floats", convert=None):
+    convert = convert or _to_float
     if isinstance(value, str):
         items = [v for v in value.replace(" ", "").split(",") if v]
     elif isinstance(value, list | tuple):
@@ -187,11 +189,11 @@ def _to_floats(key, value):
     else:
         items = [value]
     if not items:
-        raise _bad(key, value, "floats")
+        raise _bad(key, value, kind)
     try:
-        return tuple(_to_float(key, v) for v in items)
+        return tuple(convert(key, v) for v in items)
     except ConfigError:
-        raise _bad(key, value, "floats") from None
+        raise _bad(key, value, kind) from None
 
 
 def coerce(key: str, value, kind: str):
@@ -207,6 +209,8 @@ def coerce(key: str, value, kind: str):
         return _to_bool(key, value, kind)
     if kind == "floats":
         return _to_floats(key, value)
+    if kind == "ints":
+        return _to_floats(key, value, "ints", _to_int)
     if not isinstance(value, str):
         raise _bad(key, value, "str")
     return value

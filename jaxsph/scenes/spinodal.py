@@ -5,8 +5,11 @@ density (``setup(..., T=T0)``), so every particle starts exactly at T0 (sheet op
 
 - ``spinodal``: one quench (T0 = 0.8, thermostat on; ``thermostat=false`` for the nt run).
 - ``default``: the embedded 2D default of ``jaxsph run`` (a few minutes on two CPU cores).
-- ``quench-sweep``: ``spinodal`` for each of ``T0s``, one member after another, each in its
-  own subdirectory ``T0_0.80/``.
+- ``quench-sweep``: ``spinodal`` for each of ``T0s``, each in its own subdirectory
+  ``T0_0.80/``: one after another, or all in one compiled ``vmap`` with ``batched=true``.
+- ``seed-sweep``: ``spinodal`` for each glass seed of ``seeds`` (``seed_3/``), batched by
+  default: an ensemble whose report gives the mean and spread of t_D and of the growth
+  exponent.
 - ``nucleation``: T0 = 1.1, just below T_c = 32/27 (droplets nucleate).
 
 3D defaults are the paper's (N = 1e5, n_ngb = 250, dt_max = 1e-4: GPU scale); 2D defaults are
@@ -75,15 +78,24 @@ def member_dir(T0: float) -> str:
     return f"T0_{text if float(text) == T0 else repr(float(T0))}"
 
 
-def sweep_members(params: dict[str, Any]) -> list[tuple[str, dict[str, Any]]]:
-    """(subdirectory, parameters) of each quench-sweep member, in the order of ``T0s``."""
-    members = [(member_dir(T0), {**params, "T0": T0}) for T0 in params["T0s"]]
+def _members(params, key, values, dirname, what):
+    members = [(dirname(v), {**params, key: v}) for v in values]
     names = [m for m, _ in members]
     if len(set(names)) != len(names):
         from jaxsph.config import ConfigError
 
-        raise ConfigError(f"invalid T0s = {params['T0s']!r}: allowed distinct temperatures")
+        raise ConfigError(f"invalid {key}s = {tuple(values)!r}: allowed distinct {what}")
     return members
+
+
+def sweep_members(params: dict[str, Any]) -> list[tuple[str, dict[str, Any]]]:
+    """(subdirectory, parameters) of each quench-sweep member, in the order of ``T0s``."""
+    return _members(params, "T0", params["T0s"], member_dir, "temperatures")
+
+
+def seed_members(params: dict[str, Any]) -> list[tuple[str, dict[str, Any]]]:
+    """(subdirectory, parameters) of each seed-sweep member, in the order of ``seeds``."""
+    return _members(params, "seed", params["seeds"], lambda s: f"seed_{s}", "seeds")
 
 
 SPINODAL = register(
@@ -115,13 +127,27 @@ QUENCH_SWEEP = register(
     Scene(
         name="quench-sweep",
         summary=(
-            "spinodal for each T0 in T0s (default the paper's 0.6 ... 1.1), run one after "
-            "another, each in OUT/T0_0.80/ ..."
+            "spinodal for each T0 in T0s (default the paper's 0.6 ... 1.1), each in "
+            "OUT/T0_0.80/ ...; batched=true runs them in one compiled call"
         ),
-        defaults=lambda dim: _defaults(dim, T0s=PAPER_T0S),
+        defaults=lambda dim: _defaults(dim, T0s=PAPER_T0S, batched=False),
         build=lambda params: build("quench-sweep", params),
-        keys={"T0s": "floats"},
+        keys={"T0s": "floats", "batched": "bool"},
         members=sweep_members,
+    )
+)
+
+SEED_SWEEP = register(
+    Scene(
+        name="seed-sweep",
+        summary=(
+            "spinodal for each glass seed in seeds (default 0 ... 3), batched in one compiled "
+            "call; the report gives the mean and spread of t_D and of the growth exponent"
+        ),
+        defaults=lambda dim: _defaults(dim, seeds=(0, 1, 2, 3), batched=True),
+        build=lambda params: build("seed-sweep", params),
+        keys={"seeds": "ints", "batched": "bool"},
+        members=seed_members,
     )
 )
 

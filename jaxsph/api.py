@@ -1,0 +1,43 @@
+"""One-call helpers over the scene registry: a scene's parameters, its start, its simulation."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from jaxsph.scenes import registry
+from jaxsph.scenes.registry import SceneSetup
+
+
+def scene_parameters(name: str, **overrides: Any) -> dict[str, Any]:
+    """Every resolved parameter of scene ``name`` (its defaults for ``dim``, then
+    ``overrides``: any Config field or scene key, e.g. ``dim=2, n=2000, T0=0.7``)."""
+    return registry.resolve(registry.get_scene(name), overrides)
+
+
+def build_scene(name: str, **overrides: Any) -> SceneSetup:
+    """The start of scene ``name``: config, positions, masses, u or T, output times
+    (:class:`~jaxsph.scenes.SceneSetup`); a sweep scene is refused (build one member)."""
+    scene = registry.get_scene(name)
+    if scene.members is not None:
+        raise registry.ConfigError(
+            f"scene {name!r} is a sweep of runs: build one of its members, e.g. 'spinodal'"
+        )
+    return scene.build(scene_parameters(name, **overrides))
+
+
+def setup_scene(name: str, *, dtype=None, **overrides: Any):
+    """``(sim, carry)`` at t = 0 for scene ``name`` (see :func:`build_scene`); ``dtype``
+    defaults to the scene's ("float64" unless overridden)."""
+    import jax
+    import jax.numpy as jnp
+
+    from jaxsph.simulation import setup
+
+    s = build_scene(name, **overrides)
+    dtype = jnp.dtype(dtype or s.dtype)
+    if dtype == jnp.float64 and not jax.config.read("jax_enable_x64"):
+        raise registry.ConfigError(
+            f"scene {name!r} runs in float64 but JAX has x64 off: call "
+            "jax.config.update('jax_enable_x64', True) first, or pass dtype='float32'"
+        )
+    return setup(s.config, s.pos, s.mass, u=s.u, T=s.T, dtype=dtype)

@@ -1,0 +1,55 @@
+"""Branches that stay branches under an ensemble ``vmap``.
+
+Under ``jax.vmap`` a ``lax.cond`` with a batched predicate becomes a select that runs both
+sides for every member: a neighbour rebuild, or the full h solve, at every step of every member.
+:func:`member_cond` keeps the branch: when all members agree only that side runs; when they
+differ both run and each member takes its own side, so every member computes exactly what it
+would alone. Outside ``vmap`` it is ``lax.cond``.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+from jax import custom_batching
+
+
+@custom_batching.custom_vmap
+def any_member(pred):
+    """``pred`` itself; under ``vmap``, unbatched: True when any member's ``pred`` is."""
+    return pred
+
+
+@any_member.def_vmap
+def _any_rule(axis_size, in_batched, pred):
+    (batched,) = in_batched
+    return (jnp.any(pred, axis=0) if batched else pred), False
+
+
+@custom_batching.custom_vmap
+def all_members(pred):
+    """``pred`` itself; under ``vmap``, unbatched: True when every member's ``pred`` is."""
+    return pred
+
+
+@all_members.def_vmap
+def _all_rule(axis_size, in_batched, pred):
+    (batched,) = in_batched
+    return (jnp.all(pred, axis=0) if batched else pred), False
+
+
+def _select(pred, a, b):
+    return jax.tree_util.tree_map(lambda x, y: jnp.where(pred, x, y), a, b)
+
+
+def member_cond(pred, true_fn, false_fn, *operands):
+    """``lax.cond(pred, true_fn, false_fn, *operands)`` for a scalar ``pred``, per member under
+    ``vmap`` without running a side that no member takes (see the module docstring)."""
+
+    def mixed(*ops):
+        return _select(pred, true_fn(*ops), false_fn(*ops))
+
+    def not_all(*ops):
+        return jax.lax.cond(any_member(pred), mixed, false_fn, *ops)
+
+    return jax.lax.cond(all_members(pred), true_fn, not_all, *operands)

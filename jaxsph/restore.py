@@ -1,0 +1,111 @@
+"""Restoring a run from its checkpoint: the neighbour capacities a checkpoint records and the
+simulation and carry rebuilt from it (bitwise the saved state, same compiled step)."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import h5py
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxsph.config import Config
+from jaxsph.density import nominal_h
+from jaxsph.errors import Status
+from jaxsph.io import CheckpointError, load_checkpoint
+from jaxsph.io.checkpoints import FORMAT_NAME
+from jaxsph.neighbours import NeighbourSpec
+from jaxsph.simulation import Simulation
+from jaxsph.state import State
+from jaxsph.step import Carry
+
+
+def capacity(sim: Simulation, carry: Carry) -> dict[str, Any]:
+    """Neighbour sizes a restart needs to rebuild the same compiled step."""
+    big = carry.nbrs.big
+    return {
+        "n": int(sim.n),
+        "spec": dataclasses.asdict(sim.spec),
+        "max_occupancy": int(big.max_occupancy),
+        "cell_list_capacity": big.cell_list_capacity,
+    }
+
+
+def read_checkpoint_meta(path) -> dict[str, Any]:
+    """The JSON parts (config, capacity, extra) of a checkpoint, without its arrays.
+
+    Raises :class:`CheckpointError` with a one-line message for a missing, truncated or foreign
+    file.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(f"{path}: no such checkpoint file; pass a run's output directory")
+    if not h5py.is_hdf5(path):
+        raise CheckpointError(f"{path}: not an HDF5 file; pass a checkpoint written by jaxsph")
+    try:
+        with h5py.File(path, "r") as f:
+            fmt = f.attrs.get("format")
+            fmt = fmt.decode() if isinstance(fmt, bytes) else fmt
+            if fmt != FORMAT_NAME:
+                raise CheckpointError(f"{path}: not a jaxsph checkpoint (no format mark)")
+            meta = {k: json.loads(f.attrs[k]) for k in ("config", "capacity", "extra")}
+            leaves = f["state"]
+            meta["leaf_dtypes"] = [leaves[f"leaf_{i:05d}"].dtype for i in range(len(leaves))]
+    except CheckpointError:
+        raise
+    except (OSError, KeyError, ValueError) as err:
+        reason = str(err).splitlines()[0] if str(err) else type(err).__name__
+        raise CheckpointError(
+            f"{path}: unreadable checkpoint, probably truncated ({reason})"
+        ) from None
+    try:
+        meta["config"]["scene"], meta["config"]["parameters"]["dtype"]
+        NeighbourSpec(**meta["capacity"]["spec"])
+        int(meta["extra"]["output_index"])
+    except (KeyError, TypeError) as err:
+        raise CheckpointError(f"{path}: not a jaxsph run checkpoint (lacks {err})") from None
+    return meta
+
+
+def restore(path, meta: Mapping[str, Any], cfg: Config, dtype):
+    """(sim, carry, checkpoint) rebuilt from ``path`` with the saved neighbour spec and list."""
+    cap = meta["capacity"]
+    if np.dtype(meta["leaf_dtypes"][0]) != np.dtype(dtype):
+        raise CheckpointError(
+            f"{path}: positions are {meta['leaf_dtypes'][0]} but the run's dtype is "
+            f"{np.dtype(dtype)}; the checkpoint does not belong to this run"
+        )
+    sim = Simulation(cfg, NeighbourSpec(**cap["spec"]), int(cap["n"]))
+    ck = load_checkpoint(path, _template_carry(sim, cap, meta["leaf_dtypes"]))
+    return sim, ck.state, ck
+
+
+def _template_carry(sim: Simulation, cap: Mapping[str, Any], leaf_dtypes) -> Carry:
+    """A Carry of the saved tree structure: scalar placeholders of the stored leaf dtypes, the
+    row blocks of this simulation's spec and a jax-md list of its builder with the saved static
+    capacities."""
+    n, dim, box = sim.n, sim.cfg.dim, sim.cfg.box
+    dtype = jnp.dtype(leaf_dtypes[0])
+    rng = np.random.default_rng(0)
+    pos = jnp.asarray(rng.uniform(0.0, box, (n, dim)), dtype)
+    h = jnp.full((n,), nominal_h(1.0, box**dim / n, sim.cfg.n_ngb, dim), dtype)
+    nbrs = sim.builder.allocate(pos, h)  # the tree structure of this spec's row blocks
+    big = dataclasses.replace(
+        nbrs.big,
+        max_occupancy=int(cap["max_occupancy"]),
+        cell_list_capacity=cap["cell_list_capacity"],
+    )
+    nbrs = nbrs._replace(big=big)
+    like = Carry(State(*[0] * len(State._fields)), nbrs, Status(*[0] * len(Status._fields)))
+    leaves, treedef = jax.tree_util.tree_flatten(like)
+    if len(leaves) != len(leaf_dtypes):
+        raise CheckpointError(
+            f"checkpoint holds {len(leaf_dtypes)} arrays, this jaxsph's run state has "
+            f"{len(leaves)}; restart with the jaxsph version that wrote it"
+        )
+    return jax.tree_util.tree_unflatten(treedef, [np.zeros((), d) for d in leaf_dtypes])

@@ -1,0 +1,172 @@
+"""A compiled simulation: the step and its chunks for one configuration and neighbour spec,
+the set-up of an initial state, and the host loop that advances to a time.
+
+``setup`` -> ``(sim, carry)``; ``advance(sim, carry, t)`` runs chunks on the host, redoing a
+chunk with larger neighbour lists when the list overflowed; ``sim.run_steps`` is the pure,
+differentiable run (see :mod:`jaxsph.rollout` for long, checkpointed gradients).
+"""
+
+from __future__ import annotations
+
+import math
+
+import jax
+import jax.numpy as jnp
+
+from . import eos, errors
+from .config import Config, ConfigError, Params
+from .neighbours import NeighbourBuilder, Neighbours, NeighbourSpec
+from .scan import make_chunk
+from .sizing import grown_spec, initial_density, support_estimate, widened_spec
+from .state import State
+from .step import (
+    Carry,
+    initial_rates,
+    make_dynamic_step,
+    make_static_step,
+    neighbour_trouble,
+    refresh_eos,
+)
+
+
+class Simulation:
+    """A compiled run for one configuration and one neighbour spec.
+
+    Create with :func:`setup`. ``advance(sim, carry, t)`` runs on the host with overflow redos;
+    ``run_steps(carry, params, n)`` is a pure, differentiable function of ``params``.
+    The jitted chunks are cached per chunk length.
+    """
+
+    def __init__(self, cfg: Config, spec: NeighbourSpec, n: int):
+        self.cfg, self.spec, self.n = cfg, spec, n
+        self.builder = NeighbourBuilder(spec, n, cfg.dim)
+        make = make_static_step if cfg.fixed_particles else make_dynamic_step
+        self.step = make(cfg, self.builder)
+        self._chunks = {}
+
+    def chunk_fn(self, n_steps: int):
+        """The jitted chunk of ``n_steps`` steps (compiled once per length)."""
+        if n_steps not in self._chunks:
+            self._chunks[n_steps] = jax.jit(make_chunk(self.step, n_steps))
+        return self._chunks[n_steps]
+
+    def run_steps(self, carry: Carry, params: Params, n_steps: int) -> Carry:
+        """Exactly ``n_steps`` steps (no output-time target); differentiable in ``params``.
+
+        Check the returned carry (:func:`jaxsph.rollout.check`): a failure or a neighbour
+        overflow stops the steps early and is recorded there, never hidden."""
+        return make_chunk(self.step, n_steps)(
+            carry, params, jnp.asarray(jnp.inf, carry.state.time.dtype)
+        )
+
+    def grown(self, nbrs: Neighbours, state: State) -> Simulation:
+        """A simulation with a larger neighbour spec after ``nbrs`` reported trouble."""
+        return Simulation(self.cfg, grown_spec(self.cfg, self.spec, nbrs, state), self.n)
+
+    def widened(self, nbrs: Neighbours) -> Simulation:
+        """A simulation with more room in every neighbour list (see
+        :func:`~jaxsph.sizing.widened_spec`)."""
+        return Simulation(self.cfg, widened_spec(self.spec, nbrs, self.n), self.n)
+
+    def fresh_neighbours(self, state: State) -> Neighbours:
+        return self.builder.allocate(state.pos, state.h)
+
+
+def setup(cfg: Config, pos, mass, *, vel=None, u=None, T=None, ids=None, dtype=None):
+    """Initial state, neighbours and a :class:`Simulation` for particles at ``pos``.
+
+    **Arguments:** ``pos`` [N, d] in [0, box); ``mass`` [N] or scalar; either ``u`` [N] or
+    ``T`` (scalar or [N]; then u = k_B T - a rho with the SPH density, sheet open point 6).
+
+    **Returns:** ``(sim, carry)`` with ``carry`` a :class:`Carry`.
+    """
+    dtype = dtype or (jnp.float64 if jax.config.read("jax_enable_x64") else jnp.float32)
+    pos = jnp.asarray(pos, dtype)
+    n, dim = pos.shape
+    if dim != cfg.dim:
+        raise ConfigError(f"invalid pos: {dim}-dimensional positions for dim = {cfg.dim}")
+    cfg.validate(n)
+    if cfg.box < 2.0 * support_estimate(cfg, n):
+        raise ConfigError(
+            f"invalid box = {cfg.box}: smaller than two support radii "
+            f"(2 h = {2 * support_estimate(cfg, n):.3g}); use more particles or fewer n_ngb"
+        )
+    params = cfg.params(dtype)
+    mass = jnp.broadcast_to(jnp.asarray(mass, dtype), (n,))
+    spec, nbrs, dens = initial_density(cfg, pos, mass, params)
+    if u is None:
+        if T is None:
+            raise ConfigError("setup needs either u or T (scalar or one per particle)")
+        u = eos.internal_energy(
+            jnp.broadcast_to(jnp.asarray(T, dtype), (n,)), dens.rho, params.a, params.k_B
+        )
+    u = jnp.asarray(u, dtype)
+    vel = jnp.zeros_like(pos) if vel is None else jnp.asarray(vel, dtype)
+    ids = jnp.arange(n, dtype=jnp.int32) if ids is None else jnp.asarray(ids)
+    zeros = jnp.zeros((n,), dtype)
+    state = State(
+        pos=pos,
+        vel=vel,
+        u=u,
+        mass=mass,
+        h=dens.h,
+        rho=dens.rho,
+        f=dens.f,
+        T=zeros,
+        P=zeros,
+        c=zeros,
+        acc=jnp.zeros_like(pos),
+        dudt=zeros,
+        dudt_cond=zeros,
+        vsig=zeros,
+        drho_dt=zeros,
+        ids=ids,
+        time=jnp.zeros((), dtype),
+        step=jnp.zeros((), jnp.int32),
+        dt=jnp.asarray(cfg.dt_max, dtype),
+    )
+    state = jax.jit(refresh_eos)(state, params)
+    state = initial_rates(cfg, state, nbrs, params)
+    sim = Simulation(cfg, spec, n)
+    return sim, Carry(state, nbrs, errors.Status.healthy(dtype))
+
+
+def advance(
+    sim: Simulation,
+    carry: Carry,
+    t_target: float,
+    *,
+    steps_per_chunk: int | None = None,
+    retries: int = 2,
+):
+    """Run to ``t_target`` on the host; raise :class:`~jaxsph.errors.SimulationError` on failure.
+
+    A chunk whose neighbour list overflowed (or reached too short) is redone from its start
+    with a larger list. A chunk that failed in the h solve is redone up to ``retries`` times
+    with wider lists too: pairs dropped by a full list can make the solve fail before the
+    overflow flag is seen. Redos are deterministic, so restarts stay bitwise equal.
+
+    **Returns:** ``(sim, carry)``; ``sim`` may be a re-sized simulation.
+    """
+    cfg = sim.cfg
+    if steps_per_chunk is None:
+        remaining = t_target - float(carry.state.time)
+        steps_per_chunk = max(1, min(2000, math.ceil(remaining / cfg.dt_max * (1 + 1e-9))))
+    params = cfg.params(carry.state.time.dtype)
+    target = jnp.asarray(t_target, carry.state.time.dtype)
+    redos = 0
+    while float(carry.state.time) < float(target):  # compare in the run's dtype (float32)
+        out = sim.chunk_fn(steps_per_chunk)(carry, params, target)
+        if bool(neighbour_trouble(out.nbrs)):
+            sim = sim.grown(out.nbrs, out.state)
+            carry = carry._replace(nbrs=sim.fresh_neighbours(carry.state))
+            continue
+        code = int(out.status.code)
+        if code & errors.H_SOLVE and redos < retries:
+            redos += 1
+            sim = sim.widened(carry.nbrs)
+            carry = carry._replace(nbrs=sim.fresh_neighbours(carry.state))
+            continue
+        errors.raise_if_failed(out.status)
+        carry = out
+    return sim, carry

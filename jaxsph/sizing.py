@@ -1,0 +1,132 @@
+"""Neighbour-list sizing: the first h solve and the specs a list is allocated with.
+
+The jax-md list must reach every h (1 + margin); the compact row blocks are planned from the
+measured neighbour counts (:func:`~jaxsph.neighbours.plan_blocks`).
+"""
+
+from __future__ import annotations
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .config import Config, Params
+from .density import h_tolerance, nominal_h, solve_h
+from .kernel import volume_factor
+from .neighbours import NeighbourBuilder, Neighbours, NeighbourSpec, initial_spec, plan_blocks
+from .state import State
+
+
+def _sized_spec(cfg: Config, h_reach, k_max: int, base: NeighbourSpec | None = None):
+    """A spec whose jax-md cutoff covers smoothing lengths up to ``h_reach`` (1 + margin)."""
+    spec = base or initial_spec(h_reach, cfg.box, cfg)
+    r_list = float(jnp.max(h_reach)) * (1.0 + spec.margin) * 1.15
+    return spec.grown(r_list=max(r_list, spec.r_list), k_max=k_max)
+
+
+def _plan(cfg: Config, nbrs: Neighbours, multiplier: float):
+    """(k_max, narrow row blocks) planned from the neighbour counts recorded in ``nbrs``."""
+    return plan_blocks(np.asarray(nbrs.counts), cfg.neighbour_blocks, multiplier)
+
+
+def _fit_neighbours(cfg: Config, pos, h, spec: NeighbourSpec, big=None):
+    """A neighbour list at ``pos`` with h_ref = ``h`` that does not overflow, its row blocks
+    planned from its counts (:func:`~jaxsph.neighbours.plan_blocks`).
+
+    Reuses the jax-md list ``big`` when it still reaches far enough (only re-compacts).
+    """
+    for _ in range(20):
+        builder = NeighbourBuilder(spec, pos.shape[0], cfg.dim)
+        if big is not None and float(jnp.max(h)) * (1 + spec.margin) <= spec.r_list:
+            nbrs = builder.compact(big, pos, h)
+        else:
+            nbrs = builder.allocate(pos, h)
+        k_fit, blocks = _plan(cfg, nbrs, cfg.capacity_multiplier)
+        if not bool(nbrs.overflow) and not bool(nbrs.cutoff_short):
+            if (k_fit, blocks) == (spec.k_max, spec.blocks):
+                return spec, nbrs
+            # re-pack into the planned blocks, same jax-md list
+            spec, big = spec.grown(k_max=k_fit, blocks=blocks), nbrs.big
+            continue
+        big = None if bool(nbrs.big.did_buffer_overflow) or bool(nbrs.cutoff_short) else nbrs.big
+        spec = spec.grown(k_max=max(k_fit, spec.k_max), blocks=blocks)
+        if bool(nbrs.cutoff_short):
+            spec = _sized_spec(cfg, h, spec.k_max, spec)
+        if bool(nbrs.big.did_buffer_overflow):
+            spec = spec.grown(extra_capacity=max(16, 2 * spec.extra_capacity))
+    raise RuntimeError("could not size the neighbour list")
+
+
+def initial_density(cfg: Config, pos, mass, params: Params):
+    """Converged h, rho, f for particles at ``pos``; returns (spec, nbrs, DensityResult).
+
+    One jax-md allocation reaching 1.4 x the nominal h serves the whole solve; the compact
+    list is then re-packed at the converged h (rebuilt only if h moved further).
+    """
+    n, dim = pos.shape
+    rho_bar = float(jnp.sum(mass)) / cfg.box**dim
+    h0 = jnp.full((n,), nominal_h(rho_bar, float(jnp.mean(mass)), cfg.n_ngb, dim), pos.dtype)
+    tol = h_tolerance(cfg, pos.dtype)
+    solve = jax.jit(
+        lambda p, m, hh, pairs, cap: solve_h(
+            p,
+            m,
+            hh,
+            pairs,
+            cfg.box,
+            params.n_ngb,
+            cfg,
+            cap,
+            cfg.h_init_iters,
+            cfg.h_extra_iters,
+        )
+    )
+    reach = 1.4 * h0
+    spec = _sized_spec(cfg, reach, 8)
+    big = None
+    for _ in range(10):
+        spec, nbrs = _fit_neighbours(cfg, pos, reach, spec, big)
+        cap = nbrs.h_ref * (1.0 + spec.margin)
+        dens = solve(pos, mass, h0, nbrs.pairs, cap)
+        if not bool(jnp.any(dens.h >= cap)) and float(jnp.max(dens.residual)) <= tol:
+            break
+        reach, big = 1.5 * reach, None
+        spec = _sized_spec(cfg, reach, spec.k_max, spec)
+    spec, nbrs = _fit_neighbours(cfg, pos, dens.h, spec, nbrs.big)
+    return spec, nbrs, dens
+
+
+def support_estimate(cfg: Config, n: int) -> float:
+    """The nominal support radius h of ``n`` particles filling the box."""
+    return (cfg.n_ngb * cfg.box**cfg.dim / (volume_factor(cfg.dim) * n)) ** (1.0 / cfg.dim)
+
+
+def grown_spec(cfg: Config, spec: NeighbourSpec, nbrs: Neighbours, state: State) -> NeighbourSpec:
+    """A larger spec after ``nbrs`` reported trouble (overflow or too short a reach).
+
+    The row blocks are re-planned from the counts of every rebuild since ``nbrs`` was
+    allocated (:func:`~jaxsph.neighbours.plan_blocks`); the widest block never narrows."""
+    k_fit, blocks = _plan(cfg, nbrs, spec.capacity_multiplier)
+    k_max = max(spec.k_max, k_fit)
+    if bool(nbrs.overflow) and (k_max, blocks) == (spec.k_max, spec.blocks):
+        k_max = math.ceil(spec.k_max * 1.5)
+    extra = spec.extra_capacity
+    if bool(nbrs.big.did_buffer_overflow):
+        extra = max(2 * extra, 16)
+    margin, r_list = spec.margin, spec.r_list
+    if bool(nbrs.cutoff_short):
+        margin = min(2.0 * margin, 0.5)
+        r_list = max(r_list * 1.3, float(jnp.max(state.h)) * (1 + margin) * 1.15)
+    return spec.grown(
+        r_list=r_list, k_max=k_max, margin=margin, extra_capacity=extra, blocks=blocks
+    )
+
+
+def widened_spec(spec: NeighbourSpec, nbrs: Neighbours, n: int) -> NeighbourSpec:
+    """More room in both lists (jax-md dense and compact: every row block 1.25 times wider,
+    with 1.25 times the rows above each block boundary), for a failure that a dropped pair may
+    have caused without raising an overflow flag."""
+    extra = max(16, 2 * spec.extra_capacity, int(nbrs.big.max_occupancy) // 2)
+    return spec.widened(1.25, n).grown(extra_capacity=extra)

@@ -1,0 +1,247 @@
+"""One time step: kick-drift-kick leapfrog assembled from the enabled terms (sheet §7).
+
+- dynamic runs: kick, drift, neighbour update, h solve (Eqs. 5, 7), EOS, one pair pass for
+  Eqs. 6, 8 (+10, +9), kick, conduction at the sync point, optional thermostat (Eq. 14);
+- ``fixed_particles`` (static conduction test): only the conduction pass (Eq. 9) and the
+  optional thermostat; no momentum equation, no drift, no neighbour rebuild, no h solve.
+
+Every step is a synchronisation point (global Δt = min of the Eq. 13 criteria and Δt_max).
+A step that produces an invalid state is not committed: the carry keeps the last good state
+and a :class:`~jaxsph.errors.Status` naming the failure.
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from . import eos, errors, forces, timestep
+from .batching import member_cond
+from .config import Config, Params
+from .density import h_tolerance, solve_h
+from .neighbours import NeighbourBuilder, Neighbours
+from .state import State
+from .thermostat import apply_thermostat
+
+
+class Carry(NamedTuple):
+    state: State
+    nbrs: Neighbours
+    status: errors.Status
+
+
+def refresh_eos(state: State, params: Params) -> State:
+    """T, P, c from the current u and rho (paper Eqs. 11, 12)."""
+    T = eos.temperature(state.u, state.rho, params.a, params.k_B)
+    P = eos.pressure(state.rho, T, params.a, params.b, params.k_B)
+    c = eos.sound_speed(state.rho, T, params.a, params.b, params.k_B)
+    return state._replace(T=T, P=P, c=c)
+
+
+def _failure(state: State, residual, dt_i, params: Params, cfg: Config):
+    """(code, bad-particle mask) of the checks of a freshly computed state."""
+    finite = (
+        jnp.all(jnp.isfinite(state.pos), axis=1)
+        & jnp.all(jnp.isfinite(state.vel), axis=1)
+        & jnp.isfinite(state.u)
+        & jnp.isfinite(state.rho)
+        & jnp.isfinite(state.h)
+    )
+    checks = [
+        (errors.NAN, ~finite),
+        (errors.DENSITY, state.rho * params.b >= 1.0),
+        (errors.TEMPERATURE, state.T <= 0.0),
+        (errors.H_SOLVE, residual > h_tolerance(cfg, state.u.dtype)),
+        (errors.TIMESTEP, dt_i < params.dt_min),
+    ]
+    code = jnp.zeros((), jnp.int32)
+    bad = jnp.zeros(state.u.shape, bool)
+    for c, b in checks:
+        code = code | jnp.where(jnp.any(b), c, 0).astype(jnp.int32)
+        bad = bad | b
+    return code, bad
+
+
+def _commit(old: Carry, new_state: State, new_nbrs: Neighbours, code, bad, batched=False) -> Carry:
+    """Take the new state if healthy, else keep the old one and record the failure."""
+
+    def fail(_):
+        first = jnp.nonzero(bad, size=errors.N_REPORTED, fill_value=-1)[0].astype(jnp.int32)
+        status = errors.Status(
+            code=code,
+            step=new_state.step.astype(jnp.int32),
+            time=new_state.time,
+            count=jnp.sum(bad).astype(jnp.int32),
+            first=first,
+        )
+        return old._replace(status=status)
+
+    # A step taken with a troubled neighbour list is not judged: the driver redoes the chunk
+    # with a larger list, so the trouble flags must survive (and stop the scan).
+    code = jnp.where(neighbour_trouble(new_nbrs), 0, code)
+    cond = member_cond if batched else jax.lax.cond
+    return cond(code == 0, lambda _: Carry(new_state, new_nbrs, old.status), fail, None)
+
+
+def _finish(state: State, residual, params: Params, cfg: Config):
+    """Thermostat, EOS refresh and next Δt; returns (state, per-particle Δt)."""
+    if cfg.thermostat:
+        state = apply_thermostat(state, params)
+    state = refresh_eos(state, params)
+    dt_i = timestep.particle_timesteps(
+        state, params, dynamic=not cfg.fixed_particles, conduction=cfg.use_conduction
+    )
+    dt = params.dt_max if cfg.fixed_dt else jnp.minimum(params.dt_max, jnp.min(dt_i))
+    return state._replace(dt=jnp.asarray(dt, state.time.dtype)), dt_i
+
+
+def _step_size(state: State, t_target):
+    """Δt for this step, shortened to land exactly on ``t_target``."""
+    remaining = t_target - state.time
+    return jnp.where(state.dt >= remaining * (1.0 - 1e-9), remaining, state.dt)
+
+
+def make_static_step(cfg: Config, builder: NeighbourBuilder, *, batched: bool = False):
+    """Step for particles held at rest: conduction (Eq. 9) and optional thermostat only."""
+    box = cfg.box
+
+    def step(carry: Carry, params: Params, t_target) -> Carry:
+        s = carry.state
+        dt = _step_size(s, t_target)
+        new = s
+        if cfg.use_conduction:
+            pairs = carry.nbrs.pairs
+            rate = forces.all_conduction(pairs, s.pos, s.mass, s.h, s.T, s.rho, box, params.kappa)
+            new = new._replace(u=s.u + dt * rate, dudt_cond=rate)
+        new = new._replace(time=s.time + dt, step=s.step + 1)
+        new, dt_i = _finish(new, jnp.zeros_like(s.u), params, cfg)
+        code, bad = _failure(new, jnp.zeros_like(s.u), dt_i, params, cfg)
+        return _commit(carry, new, carry.nbrs, code, bad, batched)
+
+    return step
+
+
+def make_dynamic_step(cfg: Config, builder: NeighbourBuilder, *, batched: bool = False):
+    """Full KDK step with neighbour update, h solve and the enabled pair terms."""
+    spec = builder.spec
+    box = cfg.box
+
+    def step(carry: Carry, params: Params, t_target) -> Carry:
+        s = carry.state
+        dt = _step_size(s, t_target)
+        vel_half = s.vel + 0.5 * dt * s.acc
+        u_half = s.u + 0.5 * dt * s.dudt
+        pos = jnp.mod(s.pos + dt * vel_half, box)
+        vel_pred = vel_half + 0.5 * dt * s.acc
+        u_pred = u_half + 0.5 * dt * s.dudt
+
+        # predictor from continuity: d ln h / dt = -(d ln rho / dt) / d
+        h_guess = s.h * jnp.exp(-dt * s.drho_dt / (s.rho * pos.shape[1]))
+        nbrs = builder.update(carry.nbrs, pos, h_guess, batched=batched)
+        h_cap = nbrs.h_ref * (1.0 + spec.margin)
+        h_guess = jnp.minimum(h_guess, h_cap)
+        dens = solve_h(
+            pos,
+            s.mass,
+            h_guess,
+            nbrs.pairs,
+            box,
+            params.n_ngb,
+            cfg,
+            h_cap,
+            cfg.h_iters,
+            cfg.h_extra_iters,
+            linearised=cfg.h_linearised,
+            batched=batched,
+        )
+        cap_hit = jnp.any((dens.h >= h_cap) & (dens.residual > h_tolerance(cfg, pos.dtype)))
+        nbrs = nbrs._replace(cutoff_short=nbrs.cutoff_short | cap_hit)
+
+        T = eos.temperature(u_pred, dens.rho, params.a, params.k_B)
+        P = eos.pressure(dens.rho, T, params.a, params.b, params.k_B)
+        c = eos.sound_speed(dens.rho, T, params.a, params.b, params.k_B)
+        rates = forces.all_rates(
+            nbrs.pairs,
+            pos,
+            vel_pred,
+            s.mass,
+            dens.h,
+            dens.rho,
+            dens.f,
+            T,
+            P,
+            c,
+            box,
+            params,
+            use_viscosity=cfg.use_viscosity,
+            use_conduction=cfg.use_conduction,
+        )
+        vel = vel_half + 0.5 * dt * rates.acc
+        u = u_half + 0.5 * dt * rates.dudt
+        if cfg.use_conduction:
+            u = u + dt * rates.dudt_cond  # Eq. 9 integrated at the synchronisation point
+        new = s._replace(
+            pos=pos,
+            vel=vel,
+            u=u,
+            h=dens.h,
+            rho=dens.rho,
+            f=dens.f,
+            acc=rates.acc,
+            dudt=rates.dudt,
+            dudt_cond=rates.dudt_cond,
+            vsig=rates.vsig,
+            drho_dt=rates.drho_dt,
+            time=s.time + dt,
+            step=s.step + 1,
+        )
+        new, dt_i = _finish(new, dens.residual, params, cfg)
+        code, bad = _failure(new, dens.residual, dt_i, params, cfg)
+        return _commit(carry, new, nbrs, code, bad, batched)
+
+    return step
+
+
+def neighbour_trouble(nbrs: Neighbours):
+    """True when the neighbour list overflowed or its reach became too short."""
+    return nbrs.overflow | nbrs.cutoff_short
+
+
+@functools.partial(jax.jit, static_argnames="cfg")
+def initial_rates(cfg: Config, state: State, nbrs: Neighbours, params: Params) -> State:
+    """Rates and Δt of the initial state (the leapfrog needs a^0 and (du/dt)^0)."""
+    if cfg.fixed_particles:
+        if cfg.use_conduction:
+            s = state
+            rate = forces.all_conduction(
+                nbrs.pairs, s.pos, s.mass, s.h, s.T, s.rho, cfg.box, params.kappa
+            )
+            state = state._replace(dudt_cond=rate)
+    else:
+        r = forces.all_rates(
+            nbrs.pairs,
+            state.pos,
+            state.vel,
+            state.mass,
+            state.h,
+            state.rho,
+            state.f,
+            state.T,
+            state.P,
+            state.c,
+            cfg.box,
+            params,
+            use_viscosity=cfg.use_viscosity,
+            use_conduction=cfg.use_conduction,
+        )
+        state = state._replace(
+            acc=r.acc, dudt=r.dudt, dudt_cond=r.dudt_cond, vsig=r.vsig, drho_dt=r.drho_dt
+        )
+    dt_i = timestep.particle_timesteps(
+        state, params, dynamic=not cfg.fixed_particles, conduction=cfg.use_conduction
+    )
+    dt = cfg.dt_max if cfg.fixed_dt else jnp.minimum(params.dt_max, jnp.min(dt_i))
+    return state._replace(dt=jnp.asarray(dt, state.time.dtype))
