@@ -117,7 +117,7 @@ def analyze_sweep(outdir) -> Path:
         members = list(info["members"])
     except (OSError, ValueError, KeyError, TypeError) as err:
         raise SnapshotError(f"{outdir}/sweep.json: unreadable sweep description ({err})") from None
-    rows, xi_l, xi_v = [], {}, {}
+    rows, xi_l, xi_v, stats = [], {}, {}, []
     for member in members:
         where = outdir / member
         if not list_snapshots(where):
@@ -131,6 +131,7 @@ def analyze_sweep(outdir) -> Path:
         if np.count_nonzero(sel) >= 2:
             xi_l[T0], xi_v[T0] = (t[sel], table["xi_l"][sel]), (t[sel], table["xi_v"][sel])
         rows.append(_sweep_row(member, T0, table, snaps[-1].parameters))
+        stats.append(_member_stats(table, snaps[-1].parameters))
     figures = []
     if xi_l:
         figures.append(analysis.plot_length_family(xi_l, outdir / "xi_l_family.png"))
@@ -144,6 +145,7 @@ def analyze_sweep(outdir) -> Path:
         "| t_D | t_xi |",
         "|---|---|---|---|---|---|---|---|---|",
         *rows,
+        *_ensemble_lines(stats),
     ]
     path = outdir / REPORT_NAME
     path.write_text("\n".join(text + _figure_lines(outdir, figures)) + "\n")
@@ -353,6 +355,32 @@ def _sweep_row(member: str, T0: float, table, params: Mapping[str, Any]) -> str:
         f"{_fmt(rho_l)} | {_fmt(table['rho_med_vap'][-1])} | {_fmt(rho_v)} | "
         f"{_fmt(m.get('t_D'))} | {_fmt(m.get('t_xi'))} |"
     )
+
+
+def _member_stats(table, params: Mapping[str, Any]) -> dict[str, float]:
+    """t_D and the late growth exponent of ξ_l (after t_xi) of one sweep member."""
+    m = _markers(table, float(params.get("b", 0.5)))
+    fit_l, _ = _late_fits(table, m.get("t_xi", math.inf))
+    return {"t_D": m.get("t_D", math.nan), "alpha_l": math.nan if fit_l is None else fit_l.exponent}
+
+
+def _ensemble_lines(stats: list[dict[str, float]]) -> list[str]:
+    """Mean and spread over the members (meaningful for a seed sweep: one T0, many glasses)."""
+    if len(stats) < 2:
+        return []
+    lines = ["", "| over the members | n | mean | std | min | max |", "|---|---|---|---|---|---|"]
+    for key, label in (("t_D", "t_D"), ("alpha_l", "growth exponent alpha_l after t_xi")):
+        v = np.array([s[key] for s in stats], float)
+        v = v[np.isfinite(v)]
+        if v.size == 0:
+            lines.append(f"| {label} | 0 | n/a | n/a | n/a | n/a |")
+            continue
+        std = float(np.std(v, ddof=1)) if v.size > 1 else math.nan
+        lines.append(
+            f"| {label} | {v.size} | {_fmt(v.mean())} | {_fmt(std)} | {_fmt(v.min())} | "
+            f"{_fmt(v.max())} |"
+        )
+    return lines
 
 
 def _figure_lines(outdir: Path, figures) -> list[str]:

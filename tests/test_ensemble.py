@@ -1,0 +1,106 @@
+"""vmap ensembles: every member equals its unbatched run; branches stay branches; overflow."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxsph import ensemble, integrate
+from jaxsph.config import Config, ConfigError
+from jaxsph.scenes.lattice import lattice
+
+CFG = Config(dim=2, n_ngb=20, T0=0.8, thermostat=True, dt_max=1e-3)
+T_END = 0.03
+
+
+def _pos(seed):
+    return lattice(12, 2, jitter=0.25, seed=seed)
+
+
+def _single(cfg, pos, T):
+    sim, carry = integrate.setup(cfg, pos, 0.5 / len(pos), T=T)
+    return integrate.advance(sim, carry, T_END)[1]
+
+
+def _close(member, single):
+    """Members and single runs agree to rounding: 1e-10 (float64 sums of ~20 terms in the same
+    order, carried over 30 adaptive steps; we measure ~4e-15)."""
+    for name in ("pos", "vel", "u", "rho", "h"):
+        a, b = np.asarray(getattr(member.state, name)), np.asarray(getattr(single.state, name))
+        assert np.max(np.abs(a - b)) <= 1e-10 * max(1.0, np.max(np.abs(b))), name
+    assert int(member.state.step) == int(single.state.step)
+    assert float(member.state.time) == pytest.approx(float(single.state.time), abs=1e-14)
+
+
+def test_batch_over_alpha_and_T0_equals_its_members():
+    alphas, T0s = [0.5, 1.0, 2.0], [0.7, 0.8, 0.95]
+    pos = _pos(3)
+    ens, carry = ensemble.setup_ensemble(CFG, pos, 0.5 / len(pos), T=T0s)
+    params = ensemble.ensemble_params(CFG, 3, alpha=alphas, T0=T0s)
+    ens, out = ensemble.advance_ensemble(ens, carry, params, T_END)
+    for b in range(3):
+        single = _single(CFG.replace(alpha=alphas[b], T0=T0s[b]), pos, T0s[b])
+        _close(ensemble.member(out, b), single)
+        # a member rebuilds its list exactly when it alone would (no select-forced rebuilds)
+        assert int(out.nbrs.n_rebuilds[b]) == int(single.nbrs.n_rebuilds)
+    assert int(out.status.code.max()) == 0
+
+
+def test_batch_over_initial_states_survives_an_overflow():
+    """Members on different glasses; a deliberately narrow common list overflows, the chunk is
+    redone with a larger spec for all, and every member still equals its own run."""
+    pos = np.stack([_pos(s) for s in (1, 2)])
+    ens, carry = ensemble.setup_ensemble(CFG, pos, 0.5 / pos.shape[1], T=0.8)
+    narrow = ens.spec.grown(k_max=8, blocks=())
+    small = ensemble.Ensemble(CFG, narrow, ens.n, 2)
+    carry = carry._replace(nbrs=small.fresh_neighbours(carry))
+    assert bool(np.any(np.asarray(integrate.neighbour_trouble(carry.nbrs))))
+    params = ensemble.ensemble_params(CFG, 2)
+    grown, out = ensemble.advance_ensemble(small, carry, params, T_END)
+    assert grown.spec.k_max > 8
+    for b in range(2):
+        _close(ensemble.member(out, b), _single(CFG, pos[b], 0.8))
+
+
+def test_batched_branches_are_conds_not_selects():
+    """Under vmap the rebuild and the full h solve stay behind a cond on 'any member'."""
+    pos = _pos(3)
+    ens, carry = ensemble.setup_ensemble(CFG, pos, 0.5 / len(pos), size=2, T=0.8)
+    params = ensemble.ensemble_params(CFG, 2)
+    jaxpr = str(jax.make_jaxpr(lambda c, p: ens.run_steps(c, p, 1))(carry, params))
+    assert "reduce_or" in jaxpr and "reduce_and" in jaxpr  # any/all-member predicates
+    assert jaxpr.count("cond[") >= 6
+
+
+def test_gradient_of_each_member_equals_the_single_gradient():
+    """d/dκ of a batched static conduction run (the cheapest step to differentiate) equals
+    each member's own reverse-mode gradient to 1e-10."""
+    pos = _pos(3)
+    u = 0.9 + 0.2 * (pos[:, 0] < 0.5)
+    cfg = Config(dim=2, n_ngb=20, fixed_particles=True, fixed_dt=True, dt_max=1e-3)
+    ens, carry = ensemble.setup_ensemble(cfg, pos, 0.5 / len(pos), size=2, u=u)
+    kappas = jnp.asarray([0.005, 0.02])
+
+    def batched(k):
+        params = ensemble.ensemble_params(cfg, 2, kappa=k)
+        return jnp.sum(jnp.var(ens.run_steps(carry, params, 20).state.T, axis=1))
+
+    sim, single = integrate.setup(cfg, pos, 0.5 / len(pos), u=u)
+
+    def alone(k):
+        return jnp.var(sim.run_steps(single, cfg.params()._replace(kappa=k), 20).state.T)
+
+    g = jax.grad(batched)(kappas)
+    for b in range(2):
+        assert float(g[b]) == pytest.approx(float(jax.grad(alone)(kappas[b])), rel=1e-10)
+    assert float(g[0]) < 0  # conduction smooths T: a real, non-zero gradient
+
+
+def test_bad_ensembles_are_refused_in_one_line():
+    pos = _pos(3)
+    with pytest.raises(ConfigError, match="member count"):
+        ensemble.setup_ensemble(CFG, pos, 0.5 / len(pos), T=0.8)
+    with pytest.raises(ConfigError, match="3 values for an ensemble of 2"):
+        ensemble.ensemble_params(CFG, 2, alpha=[1.0, 2.0, 3.0])
+    with pytest.raises(ConfigError, match="invalid ensemble parameter 'viscosity'"):
+        ensemble.ensemble_params(CFG, 2, viscosity=[1.0, 2.0])
