@@ -1,9 +1,19 @@
 """One time step: kick-drift-kick leapfrog assembled from the enabled terms (sheet §7).
 
 - dynamic runs: kick, drift, neighbour update, h solve (Eqs. 5, 7), EOS, one pair pass for
-  Eqs. 6, 8 (+10, +9), kick, conduction at the sync point, optional thermostat (Eq. 14);
+  Eqs. 6, 8 (+10, +9), kick, optional thermostat (Eq. 14);
 - ``fixed_particles`` (static conduction test): only the conduction pass (Eq. 9) and the
   optional thermostat; no momentum equation, no drift, no neighbour rebuild, no h solve.
+
+Both integrate the conduction rate (Eq. 9) like the hydro du/dt: half kicks with the rate of
+the previous step and with the new rate, evaluated once per step at the predicted
+u + Δt du/dt; for static particles this is Heun's (trapezoidal) second-order scheme.
+The thermostat rescales T after the kicks; the rates of the step are evaluated at the
+predicted T already rescaled to mean T0 (Eq. 14), so the next first half kick uses a
+pressure and a conduction rate consistent with the thermostatted state to O(Δt²), not the
+pre-thermostat ones (no extra pair pass; position error 4.5x smaller). The thermostat itself,
+a projection onto mean T = T0 at each sync point, stays first order in Δt (measured 1.2-1.3;
+the step without it: 2.0; tests/test_thermostat.py).
 
 Every step is a synchronisation point (global Δt = min of the Eq. 13 criteria and Δt_max).
 A step that produces an invalid state is not committed: the carry keeps the last good state
@@ -24,7 +34,7 @@ from .config import Config, Params
 from .density import h_tolerance, solve_h
 from .neighbours import NeighbourBuilder, Neighbours
 from .state import State
-from .thermostat import apply_thermostat
+from .thermostat import apply_thermostat, scaled_temperatures
 
 
 class Carry(NamedTuple):
@@ -98,6 +108,13 @@ def _finish(state: State, residual, params: Params, cfg: Config):
     return state._replace(dt=jnp.asarray(dt, state.time.dtype)), dt_i
 
 
+def _predicted_temperature(u_pred, state: State, params: Params, cfg: Config):
+    """T at which a step's rates are evaluated: T(u_pred, rho), rescaled to mean T0 when the
+    thermostat is on (Eq. 14; what the state will hold after :func:`_finish`, to O(Δt²))."""
+    T = eos.temperature(u_pred, state.rho, params.a, params.k_B)
+    return scaled_temperatures(T, state.mass, params.T0) if cfg.thermostat else T
+
+
 def _step_size(state: State, t_target):
     """Δt for this step, shortened to land exactly on ``t_target``."""
     remaining = t_target - state.time
@@ -113,9 +130,11 @@ def make_static_step(cfg: Config, builder: NeighbourBuilder, *, batched: bool = 
         dt = _step_size(s, t_target)
         new = s
         if cfg.use_conduction:
+            u_half = s.u + 0.5 * dt * s.dudt_cond
+            T = _predicted_temperature(u_half + 0.5 * dt * s.dudt_cond, s, params, cfg)
             pairs = carry.nbrs.pairs
-            rate = forces.all_conduction(pairs, s.pos, s.mass, s.h, s.T, s.rho, box, params.kappa)
-            new = new._replace(u=s.u + dt * rate, dudt_cond=rate)
+            rate = forces.all_conduction(pairs, s.pos, s.mass, s.h, T, s.rho, box, params.kappa)
+            new = new._replace(u=u_half + 0.5 * dt * rate, dudt_cond=rate)
         new = new._replace(time=s.time + dt, step=s.step + 1)
         new, dt_i = _finish(new, jnp.zeros_like(s.u), params, cfg)
         code, bad = _failure(new, jnp.zeros_like(s.u), dt_i, params, cfg)
@@ -132,11 +151,12 @@ def make_dynamic_step(cfg: Config, builder: NeighbourBuilder, *, batched: bool =
     def step(carry: Carry, params: Params, t_target) -> Carry:
         s = carry.state
         dt = _step_size(s, t_target)
+        dudt = s.dudt + s.dudt_cond if cfg.use_conduction else s.dudt
         vel_half = s.vel + 0.5 * dt * s.acc
-        u_half = s.u + 0.5 * dt * s.dudt
+        u_half = s.u + 0.5 * dt * dudt
         pos = jnp.mod(s.pos + dt * vel_half, box)
         vel_pred = vel_half + 0.5 * dt * s.acc
-        u_pred = u_half + 0.5 * dt * s.dudt
+        u_pred = u_half + 0.5 * dt * dudt
 
         # predictor from continuity: d ln h / dt = -(d ln rho / dt) / d
         h_guess = s.h * jnp.exp(-dt * s.drho_dt / (s.rho * pos.shape[1]))
@@ -160,7 +180,7 @@ def make_dynamic_step(cfg: Config, builder: NeighbourBuilder, *, batched: bool =
         cap_hit = jnp.any((dens.h >= h_cap) & (dens.residual > h_tolerance(cfg, pos.dtype)))
         nbrs = nbrs._replace(cutoff_short=nbrs.cutoff_short | cap_hit)
 
-        T = eos.temperature(u_pred, dens.rho, params.a, params.k_B)
+        T = _predicted_temperature(u_pred, s._replace(rho=dens.rho), params, cfg)
         P = eos.pressure(dens.rho, T, params.a, params.b, params.k_B)
         c = eos.sound_speed(dens.rho, T, params.a, params.b, params.k_B)
         rates = forces.all_rates(
@@ -182,7 +202,7 @@ def make_dynamic_step(cfg: Config, builder: NeighbourBuilder, *, batched: bool =
         vel = vel_half + 0.5 * dt * rates.acc
         u = u_half + 0.5 * dt * rates.dudt
         if cfg.use_conduction:
-            u = u + dt * rates.dudt_cond  # Eq. 9 integrated at the synchronisation point
+            u = u + 0.5 * dt * rates.dudt_cond
         new = s._replace(
             pos=pos,
             vel=vel,

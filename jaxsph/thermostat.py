@@ -20,11 +20,15 @@ def mean_temperature(T, mass):
     return jnp.sum(mass * T) / jnp.sum(mass)
 
 
+def scaled_temperatures(T, mass, T0):
+    """T_i' = T_i T0 / T_bar (paper Eq. 14)."""
+    return T * (T0 / mean_temperature(T, mass))
+
+
 def scale_temperatures(u, rho, mass, T0, a, k_B):
     """Internal energies after scaling every T_i by T0 / T_bar (paper Eq. 14)."""
     T = eos.temperature(u, rho, a, k_B)
-    T_new = T * (T0 / mean_temperature(T, mass))
-    return u + k_B * (T_new - T)
+    return u + k_B * (scaled_temperatures(T, mass, T0) - T)
 
 
 @jax.jit

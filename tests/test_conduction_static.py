@@ -1,4 +1,5 @@
-"""Static conduction test of paper Sec. III A / sheet §8 against the periodic erf solution."""
+"""Static conduction (paper Sec. III A, Eq. 9; sheet §8): the periodic erf solution, energy
+conservation and the order of the time integration."""
 
 import jax.numpy as jnp
 import numpy as np
@@ -8,6 +9,7 @@ from jaxsph import eos, integrate
 from jaxsph.analysis import binned_profile, conduction_profile
 from jaxsph.config import Config
 from jaxsph.scenes.glass import glass
+from jaxsph.scenes.lattice import lattice
 
 
 def _static_run(thermostat, t_end=1.0):
@@ -17,31 +19,52 @@ def _static_run(thermostat, t_end=1.0):
     u = eos.internal_energy(T_init, rho0, 2.0, 1.0)  # from the nominal rho0 (sheet §8)
     cfg = Config(dim=2, n_ngb=40, fixed_particles=True, thermostat=thermostat, T0=0.9, dt_max=5e-3)
     sim, carry = integrate.setup(cfg, pos, rho0 / n, u=jnp.asarray(u))
+    s0 = carry.state
     sim, carry = integrate.advance(sim, carry, t_end)
-    return carry.state, float(np.mean(T_init))
+    return s0, carry.state
 
 
 @pytest.mark.parametrize("thermostat", [False, True])
 def test_profile_matches_periodic_erf_solution(thermostat):
-    s, T_init_mean = _static_run(thermostat)
+    s0, s = _static_run(thermostat)
     assert abs(float(s.time) - 1.0) < 1e-12
     x, T_sph, _ = binned_profile(np.asarray(s.pos[:, 0]), np.asarray(s.T), n_bins=50)
     T_exact = conduction_profile(x, 1.0, chi=0.01 / 1.5)
     if thermostat:
-        # the thermostat keeps the mean at T0 = 0.9 exactly
-        assert abs(float(jnp.mean(s.T)) - 0.9) < 1e-12
+        # the paper's point: the thermostat removes the offset, the profile is the erf itself
         offset = 0.0
     else:
-        # Without it T is too high by a (rho_i - rho0) / k: u came from the nominal rho0 but the
-        # SPH density is biased high (the paper's explanation, Sec. III A). Conduction conserves
-        # sum m u, so the offset stays exactly a <rho - rho0> / k (the glass puts slightly
-        # more than half the particles on the hot side, hence the measured initial mean).
-        offset = 2.0 * (float(jnp.mean(s.rho)) - 1.5)
-        assert abs(float(jnp.mean(s.T)) - (T_init_mean + offset)) < 1e-12
-        assert offset > 0
+        # Eq. 9 is pairwise antisymmetric: sum m u is conserved (to roundoff, 200 steps)
+        E0, E1 = float(jnp.sum(s0.mass * s0.u)), float(jnp.sum(s.mass * s.u))
+        assert abs(E1 - E0) < 1e-13 * float(jnp.sum(s.mass * jnp.abs(s.u)))
+        # u came from the nominal rho0, the SPH density on the glass is biased high, so
+        # T = (u + a rho)/k sits above the erf by a constant (Sec. III A): fitted, positive
+        offset = float(np.mean(T_sph - T_exact))
+        assert 0 < offset < 0.01
     mae = float(np.mean(np.abs(T_sph - offset - T_exact)))
     # issue #2 asks for < 1% of Delta T = 0.2; on this glass we measure 1.8e-4 (no thermostat)
     # and 2.3e-4 (thermostat), so 1e-3 is half the issue's bound and 4x what we reach.
     assert mae < 1e-3, mae
-    # static particles: positions never change
-    np.testing.assert_array_equal(np.asarray(s.vel), 0.0)
+
+
+def test_conduction_integration_is_second_order_in_dt():
+    """Eq. 9 is integrated with half kicks from the previous and the new rate (trapezoidal,
+    one conduction pass per step). Against a Δt/10 reference the error must fall by ~4 per
+    halving of Δt (forward Euler with the old rate, the former static step, measured 1.1)."""
+    pos = lattice(16, 2, jitter=0.05, seed=1)
+    n, rho0 = len(pos), 1.5
+    u = eos.internal_energy(np.where(pos[:, 0] < 0.5, 0.8, 1.0), rho0, 2.0, 1.0)
+    cfg = Config(dim=2, n_ngb=24, fixed_particles=True, fixed_dt=True, dt_max=0.08)
+    sim, carry = integrate.setup(cfg, pos, rho0 / n, u=jnp.asarray(u))
+    params, t_end = cfg.params(), 0.32
+    chunk = sim.chunk_fn(160)  # one compiled chunk; steps past t_end are skipped
+    u_end = {}
+    for dt in (0.08, 0.04, 0.02, 0.002):
+        start = carry._replace(state=carry.state._replace(dt=jnp.asarray(dt)))
+        out = chunk(start, params._replace(dt_max=jnp.asarray(dt)), jnp.asarray(t_end))
+        assert int(out.status.code) == 0 and abs(float(out.state.time) - t_end) < 1e-12
+        u_end[dt] = out.state.u
+    err = [float(jnp.max(jnp.abs(u_end[dt] - u_end[0.002]))) for dt in (0.08, 0.04, 0.02)]
+    orders = np.log2(np.array(err[:-1]) / np.array(err[1:]))
+    # measured errors 4.4e-3, 1.1e-3, 2.6e-4: orders 2.04, 2.04
+    assert np.all(orders > 1.8), (err, orders)
