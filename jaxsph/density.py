@@ -44,7 +44,7 @@ def bias_epsilon(n_ngb):
 def summation(r2, mask, mass, idx, h, dim, rows=None):
     """Raw rho_i and d rho_i / d h_i at fixed h (self term included) for the rows of ``idx``
     (``rows``: their particles, None for all in order)."""
-    r = jnp.sqrt(jnp.where(mask, r2, 0.0))
+    r = jnp.where(mask, jnp.sqrt(jnp.where(mask, r2, 1.0)), 0.0)  # finite d/dr on padding
     hi, mi = row_values(h, rows), row_values(mass, rows)
     mj = jnp.where(mask, mass[idx], 0.0)
     w, dwdh = kernel.w_and_dw_dh(r, hi[:, None], dim)
@@ -109,59 +109,102 @@ def solve_h(
     """
     cond = member_cond if batched else jax.lax.cond
     dim = pos.shape[1]
-    r2s = [pair_separations(pos, b.idx, box, b.rows)[1] for b in pairs.blocks]
-    target = n_ngb * jnp.mean(mass) / kernel.volume_factor(dim)
-    correct = cfg.use_bias_correction
     tol = h_tolerance(cfg, pos.dtype)
+    sg = jax.lax.stop_gradient
 
-    def evaluate(h):
-        """(rho, exact d rho/dh for Newton, d rho/dh for f: exact unless Gadget-4's is asked)."""
-        rho, drho = map_blocks(
-            lambda b, r2: summation(r2, b.mask, mass, b.idx, h, dim, b.rows), pairs, r2s
-        )
-        rho, exact, raw = _corrected(rho, drho, mass, h, dim, n_ngb, correct)
-        return rho, exact, (exact if cfg.bias_dh_consistent else raw)
+    def evaluate_at(h, x, m, n):
+        return _evaluate(h, x, m, n, pairs, box, cfg)
+
+    def target(m, n):
+        return n * jnp.mean(m) / kernel.volume_factor(dim)
 
     def residual(h, rho):
-        return h**dim * rho / target - 1.0
+        return h**dim * rho / target(mass, n_ngb) - 1.0
 
-    def newton_from(h, rho, drho):
-        g = jnp.log(h**dim * rho / target)
+    def newton_from(h, rho, drho, x=pos, m=mass, n=n_ngb):
+        g = jnp.log(h**dim * rho / target(m, n))
         slope = dim + h * drho / rho
         slope = jnp.maximum(slope, 0.1 * dim)  # floor; the step is clipped below
         step = jnp.clip(-g / slope, -0.22314355, 0.22314355)  # |step| <= log 1.25
         return jnp.minimum(h * jnp.exp(step), h_cap), g
 
-    def newton(_, h):
-        rho, drho, _ = evaluate(h)
-        return newton_from(h, rho, drho)[0]
-
     def full(h):
-        h = jax.lax.fori_loop(0, iters, newton, h)
-        rho, _, drho = evaluate(h)
+        # The iterations carry no derivative (no residuals under reverse mode): the root's
+        # derivative is given by the implicit function theorem (:func:`_at_root`).
+        x, m, n = sg(pos), sg(mass), sg(n_ngb)
+
+        def newton(_, hh):
+            rho, drho, _ = evaluate_at(hh, x, m, n)
+            return newton_from(hh, rho, drho, x, m, n)[0]
+
+        h = jax.lax.fori_loop(0, iters, newton, sg(h))
+        rho, exact, drho = evaluate_at(h, x, m, n)
         bad = jnp.any(jnp.abs(residual(h, rho)) > tol)
 
-        def more(x):
-            x = jax.lax.fori_loop(0, extra_iters, newton, x)
-            r, _, d = evaluate(x)
-            return x, r, d
+        def more(hh):
+            hh = jax.lax.fori_loop(0, extra_iters, newton, hh)
+            return (hh, *evaluate_at(hh, x, m, n))
 
-        h, rho, drho = cond(bad, more, lambda x: (x, rho, drho), h)
+        h, rho, exact, drho = cond(bad, more, lambda hh: (hh, rho, exact, drho), h)
+        h, rho, exact, drho = _at_root((h, rho, exact, drho), pos, mass, n_ngb, pairs, box, cfg)
         f = grad_h_factor(rho, drho, h, dim)
         return DensityResult(h=h, rho=rho, f=f, residual=jnp.abs(residual(h, rho)))
 
     if not linearised:
         return full(h0)
 
-    rho0, exact0, fdrho0 = evaluate(h0)
+    rho0, exact0, fdrho0 = evaluate_at(h0, pos, mass, n_ngb)
     h1, g = newton_from(h0, rho0, exact0)
     ok = jnp.all(g * g < tol) & jnp.all(h1 < h_cap)
 
     def fast(_):
         f = grad_h_factor(rho0, fdrho0, h0, dim)
-        return DensityResult(h=h1, rho=target / h1**dim, f=f, residual=g * g)
+        return DensityResult(h=h1, rho=target(mass, n_ngb) / h1**dim, f=f, residual=g * g)
 
     return cond(ok, fast, lambda _: full(h1), None)
+
+
+def _evaluate(h, pos, mass, n_ngb, pairs: PairList, box, cfg):
+    """(rho, exact d rho/dh for Newton, d rho/dh for f: exact unless Gadget-4's is asked),
+    summed block by block over ``pairs`` at smoothing lengths ``h``."""
+    dim = pos.shape[1]
+    r2s = [pair_separations(pos, b.idx, box, b.rows)[1] for b in pairs.blocks]
+    rho, drho = map_blocks(
+        lambda b, r2: summation(r2, b.mask, mass, b.idx, h, dim, b.rows), pairs, r2s
+    )
+    rho, exact, raw = _corrected(rho, drho, mass, h, dim, n_ngb, cfg.use_bias_correction)
+    return rho, exact, (exact if cfg.bias_dh_consistent else raw)
+
+
+@functools.partial(jax.custom_jvp, nondiff_argnums=(6,))
+def _at_root(root, pos, mass, n_ngb, pairs, box, cfg):
+    """``root`` = (h, rho, d rho/dh exact, d rho/dh for f) of the converged solve, unchanged.
+
+    Its derivative is that of the exact root of g(h, x) = ln(V h^d rho(h, x) / N m) = 0
+    (implicit function theorem, h_i depends only on its own condition):
+    d ln h = -(dg/dx dx) / (dg/d ln h), and rho, d rho/dh follow by the chain rule. Nothing is
+    computed for it unless the run is differentiated."""
+    return root
+
+
+@_at_root.defjvp
+def _at_root_jvp(cfg, primals, tangents):
+    (h, rho, exact, _), pos, mass, n_ngb, pairs, box = primals
+    _, dpos, dmass, dn, _, _ = tangents
+    dim = pos.shape[1]
+
+    def g_of(x, m, n):
+        r = _evaluate(h, x, m, n, pairs, box, cfg)[0]
+        return jnp.log(h**dim * r * kernel.volume_factor(dim) / (n * jnp.mean(m)))
+
+    _, dg = jax.jvp(g_of, (pos, mass, n_ngb), (dpos, dmass, dn))
+    dh = -h * dg / (dim + h * exact / rho)
+
+    def at(hh, x, m, n):
+        return _evaluate(hh, x, m, n, pairs, box, cfg)
+
+    out, dout = jax.jvp(at, (h, pos, mass, n_ngb), (dh, dpos, dmass, dn))
+    return (h, *out), (dh, *dout)
 
 
 def nominal_h(rho, mass, n_ngb, dim):

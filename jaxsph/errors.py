@@ -75,3 +75,31 @@ def raise_if_failed(status: Status) -> None:
         count=int(status.count),
         particles=first,
     )
+
+
+#: Not a :class:`Status` code: the neighbour list overflowed or its reach became too short
+#: (reported by :class:`NeighbourListError`; the host driver grows the list and redoes a chunk).
+NEIGHBOURS = 32
+
+
+class NeighbourListError(SimulationError):
+    """A pure run stopped because its neighbour list overflowed or became too short; rerun
+    with a larger one (``sim.grown(carry.nbrs, carry.state)``)."""
+
+
+def raise_if_neighbour_trouble(overflow, cutoff_short, step, time) -> None:
+    """Raise :class:`NeighbourListError` on the host if ``overflow`` or ``cutoff_short``."""
+    overflow, short = bool(overflow), bool(cutoff_short)
+    if not (overflow or short):
+        return
+    what = "overflowed" if overflow else "became too short (an h reached its cap)"
+    if overflow and short:
+        what = "overflowed and became too short"
+    msg = (
+        f"the neighbour list {what} at step {int(step)}, t = {float(time):.6g}; the steps "
+        "after it were skipped. Rerun with a larger list: sim = sim.grown(out.nbrs, "
+        "out.state); carry = carry._replace(nbrs=sim.fresh_neighbours(carry.state))"
+    )
+    raise NeighbourListError(
+        msg, code=NEIGHBOURS, step=int(step), time=float(time), count=0, particles=[]
+    )

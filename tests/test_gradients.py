@@ -1,53 +1,223 @@
-"""jax.grad through a >= 50-step scan with respect to kappa and alpha vs finite differences."""
+"""Gradients of whole runs (jaxsph.rollout): forward mode, reverse mode and central differences
+agree on a real configuration; checkpointing changes neither the run nor its gradient;
+compiled-out parameters refuse to be differentiated; failures are reported, not truncated."""
+
+import functools
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
-from jaxsph.config import Config
+from jaxsph import errors, integrate
+from jaxsph.config import Config, ConfigError
+from jaxsph.rollout import check, healthy, rollout
+from jaxsph.state import kinetic_energy
 
-from ._systems import setup_system
+from ._systems import jittered, setup_system
 
-N_STEPS = 50
+N_STEPS = 25
+RHO0 = 0.5
+T0 = 0.9  # inside the van der Waals coexistence region (T_c = 1.185): the fluid demixes
+DT_AMP = 0.1
+NAMES = ("kappa", "alpha", "T0", "a", "b")
+OBS = ("profile error", "E_kin", "T_liq", "T_vap", "int var rho dt")
 
 
+def _cfg(**changes):
+    # thermostat on, adaptive dt (dt_max far above the Eq. 13 criteria), conduction and
+    # viscosity on
+    # (one row block of neighbours keeps the compiled programs, and the test, small)
+    base = dict(
+        dim=2,
+        n_ngb=24,
+        T0=T0,
+        thermostat=True,
+        dt_max=1e-2,
+        kappa=0.01,
+        alpha=1.0,
+        neighbour_blocks=1,
+    )
+    return Config(**{**base, **changes})
+
+
+@functools.cache
 def _problem():
-    cfg = Config(dim=2, n_ngb=24, T0=1.3, fixed_dt=True, dt_max=1e-3, h_iters=2)
-    sim, carry = setup_system(cfg, 14, T=1.3, vel_amp=0.3, jitter=0.15, seed=2)
-    # a rough temperature field for conduction to smooth
-    rng = np.random.default_rng(9)
-    u = carry.state.u + 0.1 * jnp.asarray(rng.uniform(-1, 1, carry.state.u.shape))
-    carry = carry._replace(state=carry.state._replace(u=u))
+    """A density wave along x (rho 0.36 ... 0.83, both sides of rho_c = 2/3) and a
+    temperature wave along y for conduction to smooth; 256 particles."""
+    cfg = _cfg()
+    pos = jittered(16, 2, jitter=0.1, seed=4)
+    x = pos[:, 0]
+    pos[:, 0] = np.mod(x + 0.4 * np.sin(2 * np.pi * x) / (2 * np.pi), 1.0)
+    T = T0 + DT_AMP * np.sin(2 * np.pi * pos[:, 1])
+    vel = np.random.default_rng(5).normal(0.0, 0.05, pos.shape)
+    vel -= vel.mean(axis=0)
+    sim, carry = integrate.setup(cfg, pos, RHO0 / len(pos), vel=vel, T=T)
     return cfg, sim, carry
 
 
-def _observables(sim, carry, params):
-    out = sim.run_steps(carry, params, N_STEPS)
+def _theta(p):
+    return jnp.array([getattr(p, k) for k in NAMES])
+
+
+def _params(p0, th):
+    return p0._replace(**{k: th[i] for i, k in enumerate(NAMES)})
+
+
+def _observables(out, integral, params):
     s = out.state
-    T = (s.u + params.a * s.rho) / params.k_B
-    return jnp.mean((T - jnp.mean(T)) ** 2), 0.5 * jnp.sum(s.mass * jnp.sum(s.vel**2, axis=1))
+    D = params.kappa / (RHO0 * params.k_B)
+    k2 = (2 * np.pi) ** 2
+    T_ref = params.T0 + DT_AMP * jnp.exp(-D * k2 * s.time) * jnp.sin(2 * np.pi * s.pos[:, 1])
+    w = jax.nn.sigmoid((s.rho - 2.0 / 3.0) / 0.05)  # smooth "liquid" weight, rho_c = 2/3
+    return jnp.stack(
+        [
+            jnp.mean((s.T - T_ref) ** 2),
+            kinetic_energy(s),
+            jnp.sum(w * s.T) / jnp.sum(w),
+            jnp.sum((1 - w) * s.T) / jnp.sum(1 - w),
+            integral,
+        ]
+    )
 
 
-def test_grad_wrt_kappa_and_alpha_matches_central_differences():
+def _make_obs(levels):
     cfg, sim, carry = _problem()
     p0 = cfg.params()
-    out = sim.run_steps(carry, p0, N_STEPS)
-    assert int(out.status.code) == 0 and int(out.state.step) == N_STEPS  # a real 50-step run
 
-    def obs(kappa, alpha, which):
-        return _observables(sim, carry, p0._replace(kappa=kappa, alpha=alpha))[which]
+    def obs(th):
+        p = _params(p0, th)
+        out, integral = rollout(
+            sim, carry, p, N_STEPS, levels=levels, integrand=lambda s, _: jnp.var(s.rho)
+        )
+        return _observables(out, integral, p), (healthy(out), out.state.dt)
 
-    f = jax.jit(obs, static_argnums=2)
-    g = jax.jit(jax.grad(obs, argnums=(0, 1)), static_argnums=2)
-    k0, a0 = p0.kappa, p0.alpha
-    for which in (0, 1):
-        gk, ga = g(k0, a0, which)
-        ek, ea = 1e-4 * k0, 1e-4 * a0
-        fd_k = (f(k0 + ek, a0, which) - f(k0 - ek, a0, which)) / (2 * ek)
-        fd_a = (f(k0, a0 + ea, which) - f(k0, a0 - ea, which)) / (2 * ea)
-        # central differences with a 1e-4 relative step: truncation ~1e-8 relative, roundoff
-        # ~1e-16 / 1e-4 = 1e-12; the 1e-4 tolerance of the issue is therefore a real check
-        assert abs(float(gk) - float(fd_k)) <= 1e-4 * abs(float(fd_k)), (which, gk, fd_k)
-        assert abs(float(ga) - float(fd_a)) <= 1e-4 * abs(float(fd_a)), (which, ga, fd_a)
-    # conduction really acts on the temperature variance: the kappa derivative is negative
-    assert float(g(k0, a0, 0)[0]) < 0
+    return obs
+
+
+@functools.cache
+def _derivatives():
+    cfg, _, _ = _problem()
+    th = _theta(cfg.params())
+    obs = _make_obs(2)
+    f = jax.jit(lambda t: obs(t)[0])
+    jf = jax.jit(jax.jacfwd(obs, has_aux=True))(th)[0]
+    jr, (ok, dt) = jax.jit(jax.jacrev(obs, has_aux=True))(th)
+    # the un-checkpointed reverse pass, for one weighted sum of the observables
+    wts = jnp.array([1.0, 10.0, 1.0, 1.0, 100.0])
+    g0 = jax.jit(jax.grad(lambda t: wts @ _make_obs(0)(t)[0]))(th)
+    jr0 = np.asarray(wts @ jr), np.asarray(g0)
+    eps = 1e-5 * th
+    cols = [
+        (f(th + eps[i] * e) - f(th - eps[i] * e)) / (2 * eps[i]) for i, e in enumerate(np.eye(5))
+    ]
+    fd = jnp.stack(cols, axis=1)
+    return np.asarray(jf), np.asarray(jr), jr0, np.asarray(fd), bool(ok)
+
+
+@functools.cache
+def _run():
+    _, sim, _ = _problem()
+    return jax.jit(lambda c, p: rollout(sim, c, p, N_STEPS, levels=3))
+
+
+def test_forward_reverse_and_central_differences_agree():
+    jf, jr, _, fd, ok = _derivatives()
+    assert ok  # the differentiated run completed: no failure, no neighbour trouble
+    rel_fd = np.abs(jr - fd) / np.abs(fd)
+    rel_fwd = np.abs(jf - jr) / np.abs(jr)
+    for i, o in enumerate(OBS):
+        for j, p in enumerate(NAMES):
+            print(
+                f"d({o})/d{p}: rev {jr[i, j]:.6e}  |rev-fd|/|fd| {rel_fd[i, j]:.1e}  "
+                f"|fwd-rev|/|rev| {rel_fwd[i, j]:.1e}"
+            )
+    assert np.all(rel_fd <= 1e-4), rel_fd
+    assert np.all(rel_fwd <= 1e-10), rel_fwd
+    # conduction smooths the temperature wave: d(profile error)/d kappa is negative
+    assert jr[0, 0] < 0
+
+
+def test_checkpointing_changes_neither_the_gradient_nor_the_run():
+    _, _, (checkpointed, plain), _, _ = _derivatives()
+    np.testing.assert_allclose(checkpointed, plain, rtol=1e-10, atol=0)
+    cfg, sim, carry = _problem()
+    p0 = cfg.params()
+    ref = jax.jit(lambda c: sim.run_steps(c, p0, N_STEPS))(carry)
+    assert int(ref.state.step) == N_STEPS and bool(healthy(ref))
+    dts = []
+    three_levels = _run()
+    every_7 = jax.jit(lambda c: rollout(sim, c, p0, N_STEPS, checkpoint_every=7))  # 3 x 7 + 4
+    for out in (three_levels(carry, p0), every_7(carry)):
+        for a, b in zip(jax.tree.leaves(out), jax.tree.leaves(ref), strict=True):
+            np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+        dts.append(float(out.state.dt))
+    # the step really is adaptive: Eq. 13 sets it, below dt_max
+    assert max(dts) < 0.5 * cfg.dt_max
+
+
+def test_compiled_out_parameters_refuse_to_be_differentiated():
+    cfg, sim, carry = _problem()
+
+    def run(c, which):
+        s = integrate.Simulation(c, sim.spec, sim.n)
+        p0 = c.params()
+
+        def f(x):
+            out = rollout(s, carry, p0._replace(**{which: x}), 3)
+            return kinetic_energy(out.state)
+
+        return f, getattr(p0, which)
+
+    for changes, which, why in [
+        (dict(kappa=0.0), "kappa", "kappa = 0"),
+        (dict(conduction=False), "kappa", "conduction=False"),
+        (dict(alpha=0.0), "alpha", "alpha = 0"),
+        (dict(thermostat=False), "T0", "thermostat"),
+    ]:
+        f, x = run(cfg.replace(**changes), which)
+        with pytest.raises(ConfigError, match=f"d/d {which} .*{why}"):
+            jax.grad(f)(x)
+        with pytest.raises(ConfigError, match=f"d/d {which}"):
+            jax.jvp(f, (x,), (jnp.ones_like(x),))
+    # the guard is inert otherwise: forward runs of a compiled-out configuration are unchanged
+    # and the other parameters still differentiate (forward mode, static conduction box)
+    scfg = Config(dim=2, n_ngb=20, fixed_particles=True, thermostat=True, kappa=0.0)
+    ssim, scarry = setup_system(scfg, 10, T=T0, seed=3)
+    sp = scfg.params()
+    a = jax.jit(lambda c: rollout(ssim, c, sp, 5))(scarry)
+    b = jax.jit(lambda c: ssim.run_steps(c, sp, 5))(scarry)
+    for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b), strict=True):
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+
+    def mean_u(p):
+        return jnp.mean(rollout(ssim, scarry, p, 5).state.u)
+
+    _, dT0 = jax.jvp(lambda t: mean_u(sp._replace(T0=t)), (sp.T0,), (jnp.ones_like(sp.T0),))
+    assert float(dT0) > 0  # u = k_B T - a rho: a hotter thermostat target raises u
+    with pytest.raises(ConfigError, match="d/d kappa .*kappa = 0"):
+        jax.jvp(lambda k: mean_u(sp._replace(kappa=k)), (sp.kappa,), (jnp.ones_like(sp.kappa),))
+    with pytest.raises(ConfigError, match="d/d alpha .*fixed_particles"):
+        jax.grad(lambda al: mean_u(sp._replace(alpha=al)))(sp.alpha)
+
+
+def test_failure_and_neighbour_trouble_are_reported():
+    cfg, sim, carry = _problem()
+    p0 = cfg.params()
+    run = _run()
+    # a step below dt_min fails at once: nothing is committed, the status says why
+    bad = run(carry, p0._replace(dt_min=jnp.asarray(0.9 * cfg.dt_max)))
+    assert int(bad.status.code) == errors.TIMESTEP and not bool(healthy(bad))
+    assert int(bad.state.step) == 0 and int(bad.status.step) == 1
+    with pytest.raises(errors.SimulationError, match="step 1.*dt_min"):
+        check(bad)
+    # neighbour trouble stops the run: the steps after it are skipped and check() says so
+    flagged = carry._replace(nbrs=carry.nbrs._replace(overflow=jnp.asarray(True)))
+    out = run(flagged, p0)
+    assert int(out.state.step) == 0
+    with pytest.raises(errors.NeighbourListError, match="overflowed at step 0.*sim.grown"):
+        check(out)
+    good = run(carry, p0)
+    assert check(good, N_STEPS, start=carry) is good
+    with pytest.raises(errors.SimulationError, match=f"took {N_STEPS} of {N_STEPS + 1}"):
+        check(good, N_STEPS + 1, start=carry)
