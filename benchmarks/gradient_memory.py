@@ -6,7 +6,7 @@
 **Memory table.** 2D, n_side^2 particles (1,024 by default) in a supercritical state
 (T = T0 = 1.5 > T_c, rho0 = 0.5, thermostat, conduction and viscosity on) with a *fixed*
 Δt = 1e-4, so that every case runs the same steps. For each number of steps, in a fresh
-subprocess each: the forward run (``jaxsph.rollout.rollout(..., levels=0)``, the plain scan
+subprocess each: the forward run (``jaxsph.rollout(..., levels=0)``, the plain scan
 of ``run_steps``) and ``jax.grad`` of E_kin at the end with respect to (κ, α, T0) through the
 checkpointed rollout (``levels=2``; ``levels=3`` too at >= 10,000 steps). Reported: compile
 and run wall time, XLA's compiled memory analysis (temporaries + arguments + outputs of the
@@ -74,7 +74,7 @@ def case(mode: str, n_steps: int, n_side: int, levels: int) -> dict:
     jax = _jax()
     import jax.numpy as jnp
 
-    from jaxsph.rollout import rollout
+    from jaxsph.differentiable import rollout
     from jaxsph.state import kinetic_energy
 
     cfg, sim, carry = _memory_system(n_side)
@@ -139,7 +139,7 @@ def horizon(horizons: list[int], piece: int, n_side: int) -> list[dict]:
 
     from jaxsph import integrate
     from jaxsph.config import Config
-    from jaxsph.rollout import rollout
+    from jaxsph.differentiable import rollout
     from jaxsph.scenes.lattice import lattice
     from jaxsph.state import kinetic_energy
 

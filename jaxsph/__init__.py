@@ -5,19 +5,22 @@ The public surface, enough for a notebook::
     import jaxsph
     sim, carry = jaxsph.setup_scene("spinodal", dim=2, n=2000)   # a scene's start, one call
     sim, carry = jaxsph.advance(sim, carry, 0.5)                   # host loop, redoes overflows
-    out = jaxsph.rollout(sim, carry, params, 100)                  # pure, differentiable run
+    out = jaxsph.rollout(sim, carry, sim.cfg.params(), 100)        # pure, differentiable run
     jaxsph.check(out)                                              # raise if it failed
+    ens, c = jaxsph.setup_ensemble(cfg, pos, mass, T=[0.7, 0.8])   # a vmapped batch of runs
     jaxsph.run_scene("spinodal", jaxsph.scene_parameters("spinodal", dim=2), "runs/sd")
     snap = jaxsph.read_snapshot("runs/sd/snapshot_0003.hdf5")
 
 Submodules: :mod:`jaxsph.analysis` (phase diagram, lengths, fits, figures), :mod:`jaxsph.eos`,
-:mod:`jaxsph.scenes`, :mod:`jaxsph.io` and one module per physical term.
+:mod:`jaxsph.fitting` (optax), :mod:`jaxsph.scenes`, :mod:`jaxsph.io` and one module per
+physical term.
 """
 
 __version__ = "0.1.0"
 
 from jaxsph import analysis as analysis
 from jaxsph import eos as eos
+from jaxsph import fitting as fitting
 from jaxsph import scenes as scenes
 from jaxsph.api import build_scene as build_scene
 from jaxsph.api import scene_parameters as scene_parameters
@@ -25,6 +28,15 @@ from jaxsph.api import setup_scene as setup_scene
 from jaxsph.config import Config as Config
 from jaxsph.config import ConfigError as ConfigError
 from jaxsph.config import Params as Params
+from jaxsph.differentiable import check as check
+from jaxsph.differentiable import healthy as healthy
+from jaxsph.differentiable import rollout as rollout
+from jaxsph.ensemble import Ensemble as Ensemble
+from jaxsph.ensemble import advance_ensemble as advance_ensemble
+from jaxsph.ensemble import ensemble_params as ensemble_params
+from jaxsph.ensemble import member as member
+from jaxsph.ensemble import setup_ensemble as setup_ensemble
+from jaxsph.errors import NeighbourListError as NeighbourListError
 from jaxsph.errors import SimulationError as SimulationError
 from jaxsph.errors import Status as Status
 from jaxsph.io import list_snapshots as list_snapshots
@@ -46,26 +58,36 @@ __all__ = [
     "Carry",
     "Config",
     "ConfigError",
+    "Ensemble",
+    "NeighbourListError",
     "Params",
     "Simulation",
     "SimulationError",
     "State",
     "Status",
     "advance",
+    "advance_ensemble",
     "analysis",
     "build_scene",
+    "check",
+    "ensemble_params",
     "eos",
+    "fitting",
     "glass",
+    "healthy",
     "internal_energy_total",
     "kinetic_energy",
     "lattice",
     "list_snapshots",
+    "member",
     "read_series",
     "read_snapshot",
     "restart",
+    "rollout",
     "run_scene",
     "scene_parameters",
     "scenes",
     "setup",
+    "setup_ensemble",
     "setup_scene",
 ]

@@ -15,7 +15,7 @@ particles, so its derivative jumps whenever the limiting particle changes).
 
 The forward models :func:`conduction_temperature` and :func:`kinetic_energy_curve` are pure JAX
 functions of :class:`~jaxsph.config.Params`, used both to make a synthetic measurement and
-inside the loss. Gradients are reverse mode through :func:`jaxsph.rollout.rollout`
+inside the loss. Gradients are reverse mode through :func:`jaxsph.rollout`
 (checkpointed, so memory grows like sqrt(steps)).
 """
 
@@ -31,12 +31,8 @@ import numpy as np
 import optax
 
 from .config import Params
+from .differentiable import rollout as _rollout
 from .state import kinetic_energy
-
-try:  # the checkpointed run; plain run_steps where it is not available
-    from .rollout import rollout as _rollout
-except ImportError:  # pragma: no cover
-    _rollout = None
 
 __all__ = [
     "ParameterFit",
@@ -69,9 +65,7 @@ class ParameterFit(NamedTuple):
 
 
 def _run(sim, carry, params: Params, n_steps: int, levels: int = 2):
-    if _rollout is not None:
-        return _rollout(sim, carry, params, n_steps, levels=levels)
-    return sim.run_steps(carry, params, n_steps)  # pragma: no cover
+    return _rollout(sim, carry, params, n_steps, levels=levels)
 
 
 def _optimizer(optimizer, learning_rate):
@@ -279,7 +273,7 @@ def kinetic_energy_curve(
     **Arguments:** ``sim``, ``carry``, ``params`` as :func:`conduction_temperature`; the counts
     are Python ints (one ``lax.scan`` over the segments, so the compile time does not grow with
     ``n_samples``); ``levels``: checkpoint nesting of each segment
-    (:func:`jaxsph.rollout.rollout`; 0 compiles fastest, holds every step for reverse mode).
+    (:func:`jaxsph.rollout`; 0 compiles fastest, holds every step for reverse mode).
 
     **Returns:** ``(t, E)``: the sample times and kinetic energies, JAX arrays [n_samples],
     differentiable in ``params``.

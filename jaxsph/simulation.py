@@ -3,7 +3,7 @@ the set-up of an initial state, and the host loop that advances to a time.
 
 ``setup`` -> ``(sim, carry)``; ``advance(sim, carry, t)`` runs chunks on the host, redoing a
 chunk with larger neighbour lists when the list overflowed; ``sim.run_steps`` is the pure,
-differentiable run (see :mod:`jaxsph.rollout` for long, checkpointed gradients).
+differentiable run (see :mod:`jaxsph.differentiable` for long, checkpointed gradients).
 """
 
 from __future__ import annotations
@@ -53,7 +53,7 @@ class Simulation:
     def run_steps(self, carry: Carry, params: Params, n_steps: int) -> Carry:
         """Exactly ``n_steps`` steps (no output-time target); differentiable in ``params``.
 
-        Check the returned carry (:func:`jaxsph.rollout.check`): a failure or a neighbour
+        Check the returned carry (:func:`jaxsph.check`): a failure or a neighbour
         overflow stops the steps early and is recorded there, never hidden."""
         return make_chunk(self.step, n_steps)(
             carry, params, jnp.asarray(jnp.inf, carry.state.time.dtype)

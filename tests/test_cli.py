@@ -54,6 +54,7 @@ def test_scenes_prints_one_line_per_scene(capsys):
         "conduction-dynamic",
         "spinodal",
         "quench-sweep",
+        "seed-sweep",
         "nucleation",
     ]
     assert "one after another" in lines[names.index("quench-sweep")]

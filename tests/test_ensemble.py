@@ -47,19 +47,22 @@ def test_batch_over_alpha_and_T0_equals_its_members():
 
 
 def test_batch_over_initial_states_survives_an_overflow():
-    """Members on different glasses; a deliberately narrow common list overflows, the chunk is
-    redone with a larger spec for all, and every member still equals its own run."""
+    """Members on different glasses (static conduction: the cheapest step to compile); a
+    deliberately narrow common list overflows, the chunk is redone with a larger spec for all,
+    and every member still equals its own run."""
+    cfg = Config(dim=2, n_ngb=20, fixed_particles=True, dt_max=2e-3)
     pos = np.stack([_pos(s) for s in (1, 2)])
-    ens, carry = ensemble.setup_ensemble(CFG, pos, 0.5 / pos.shape[1], T=0.8)
-    narrow = ens.spec.grown(k_max=8, blocks=())
-    small = ensemble.Ensemble(CFG, narrow, ens.n, 2)
+    u = 0.9 + 0.2 * (pos[:, :, 0] < 0.5)
+    mass = 0.5 / pos.shape[1]
+    ens, carry = ensemble.setup_ensemble(cfg, pos, mass, u=u)
+    small = ensemble.Ensemble(cfg, ens.spec.grown(k_max=8, blocks=()), ens.n, 2)
     carry = carry._replace(nbrs=small.fresh_neighbours(carry))
     assert bool(np.any(np.asarray(integrate.neighbour_trouble(carry.nbrs))))
-    params = ensemble.ensemble_params(CFG, 2)
-    grown, out = ensemble.advance_ensemble(small, carry, params, T_END)
+    grown, out = ensemble.advance_ensemble(small, carry, ensemble.ensemble_params(cfg, 2), 0.1)
     assert grown.spec.k_max > 8
     for b in range(2):
-        _close(ensemble.member(out, b), _single(CFG, pos[b], 0.8))
+        sim, single = integrate.setup(cfg, pos[b], mass, u=u[b])
+        _close(ensemble.member(out, b), integrate.advance(sim, single, 0.1)[1])
 
 
 def test_batched_branches_are_conds_not_selects():

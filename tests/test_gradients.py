@@ -11,7 +11,7 @@ import pytest
 
 from jaxsph import errors, integrate
 from jaxsph.config import Config, ConfigError
-from jaxsph.rollout import check, healthy, rollout
+from jaxsph.differentiable import check, healthy, rollout
 from jaxsph.state import kinetic_energy
 
 from ._systems import jittered, setup_system

@@ -21,8 +21,9 @@ def test_notebooks_exist():
 @pytest.mark.notebooks
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
 def test_notebook_executes(path, tmp_path, monkeypatch):
-    nbformat = pytest.importorskip("nbformat")
-    nbclient = pytest.importorskip("nbclient")
+    import nbclient  # test extra: a missing package fails, it does not skip
+    import nbformat
+
     monkeypatch.setenv("JAXSPH_NOTEBOOK_SIZE", os.environ.get("JAXSPH_NOTEBOOK_SIZE", "ci"))
     monkeypatch.setenv("MPLBACKEND", "Agg")
     nb = nbformat.read(path, as_version=4)

@@ -21,6 +21,7 @@ def test_every_scene_is_listed_with_default_first():
         "conduction-dynamic",
         "spinodal",
         "quench-sweep",
+        "seed-sweep",
         "nucleation",
     }
 

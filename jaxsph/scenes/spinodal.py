@@ -128,7 +128,7 @@ QUENCH_SWEEP = register(
         name="quench-sweep",
         summary=(
             "spinodal for each T0 in T0s (default the paper's 0.6 ... 1.1), each in "
-            "OUT/T0_0.80/ ...; batched=true runs them in one compiled call"
+            "OUT/T0_0.80/ ...: one after another, or in one compiled call with batched=true"
         ),
         defaults=lambda dim: _defaults(dim, T0s=PAPER_T0S, batched=False),
         build=lambda params: build("quench-sweep", params),
