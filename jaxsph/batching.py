@@ -14,28 +14,25 @@ import jax.numpy as jnp
 from jax import custom_batching
 
 
-@custom_batching.custom_vmap
-def any_member(pred):
-    """``pred`` itself; under ``vmap``, unbatched: True when any member's ``pred`` is."""
-    return pred
+def _across_members(reduce, doc: str):
+    """A function that returns its bool argument, and under ``vmap`` returns it reduced over
+    the members with ``reduce`` (unbatched, so a ``lax.cond`` on it stays a branch)."""
+
+    @custom_batching.custom_vmap
+    def fn(pred):
+        return pred
+
+    @fn.def_vmap
+    def _rule(axis_size, in_batched, pred):
+        (batched,) = in_batched
+        return (reduce(pred, axis=0) if batched else pred), False
+
+    fn.__doc__ = doc
+    return fn
 
 
-@any_member.def_vmap
-def _any_rule(axis_size, in_batched, pred):
-    (batched,) = in_batched
-    return (jnp.any(pred, axis=0) if batched else pred), False
-
-
-@custom_batching.custom_vmap
-def all_members(pred):
-    """``pred`` itself; under ``vmap``, unbatched: True when every member's ``pred`` is."""
-    return pred
-
-
-@all_members.def_vmap
-def _all_rule(axis_size, in_batched, pred):
-    (batched,) = in_batched
-    return (jnp.all(pred, axis=0) if batched else pred), False
+any_member = _across_members(jnp.any, "``pred``; under ``vmap``: True when any member's is.")
+all_members = _across_members(jnp.all, "``pred``; under ``vmap``: True when every member's is.")
 
 
 def _select(pred, a, b):

@@ -45,9 +45,7 @@ import numpy as np
 from jax_md import partition, space
 
 from .batching import member_cond
-
-#: A further row block must cut the listed slots by at least this fraction.
-MIN_BLOCK_GAIN = 0.1
+from .block_plan import MIN_BLOCK_GAIN, block_width, blocks_from_edges, plan_blocks
 
 
 @dataclasses.dataclass(frozen=True)
@@ -98,19 +96,8 @@ class NeighbourSpec:
         layout = self.layout(n)
         above = np.cumsum([r for r, _ in layout][::-1])[::-1]  # rows from each block up
         edges = [n] + [min(n, math.ceil(factor * int(a))) for a in above[1:]]
-        k_max, blocks = _blocks_from_edges(edges, [math.ceil(factor * k) for _, k in layout])
+        k_max, blocks = blocks_from_edges(edges, [math.ceil(factor * k) for _, k in layout])
         return self.grown(k_max=k_max, blocks=blocks)
-
-
-def _blocks_from_edges(edges, widths):
-    """(k_max, narrow blocks) from the first sorted row of each block and the block widths.
-
-    ``edges[b]`` counts the rows in blocks b, b + 1, ... (``edges[0]`` = N, non-increasing);
-    blocks left without rows are dropped.
-    """
-    blocks = [(edges[b] - edges[b + 1], widths[b]) for b in range(len(edges) - 1)]
-    blocks = [(rows, k) for rows, k in blocks if rows > 0]
-    return int(widths[-1]), tuple(blocks)
 
 
 class Block(NamedTuple):
@@ -363,65 +350,18 @@ class NeighbourBuilder:
         return cond(moved | grew, lambda: rebuild(nbrs, pos, h), lambda: nbrs)
 
 
-def block_width(count, multiplier: float) -> int:
-    """Width of a block whose rows have at most ``count`` neighbours: ceil(m count) + 4."""
-    return math.ceil(int(count) * multiplier) + 4
-
-
-def plan_blocks(counts, n_blocks: int, multiplier: float):
-    """(k_max, narrow blocks) of at most ``n_blocks`` row blocks for neighbour ``counts``.
-
-    The rule (module docstring): widths ``block_width(t)``, ceil(multiplier #{c > t}) + 4 rows
-    above each boundary t, boundaries minimising the listed slots, and a further block only
-    when it saves at least :data:`MIN_BLOCK_GAIN` of them. Exact dynamic programme over the
-    distinct counts.
-    """
-    c = np.sort(np.asarray(counts, np.int64))
-    n = c.size
-    k_top = block_width(c[-1], multiplier)
-    t = np.unique(c[c < c[-1]])
-    if t.size > 512:  # boundaries at 512 spread counts are as good and keep the DP small
-        t = np.unique(t[np.linspace(0, t.size - 1, 512).round().astype(np.int64)])
-    width = np.ceil(t * multiplier).astype(np.int64) + 4
-    t, width = t[width < k_top], width[width < k_top]
-    above = n - np.searchsorted(c, t, side="right")  # #{c > t}
-    rows_up = np.minimum(n, np.ceil(above * multiplier).astype(np.int64) + 4)
-    best, plan = n * k_top, (k_top, ())
-    # tail[i]: fewest slots above boundary i (rows above i pay their extra width), given the
-    # boundaries chosen above it; nxt[m][i]: the next boundary up (-1: the top block)
-    tail = rows_up * (k_top - width)
-    nxt = [np.full(t.size, -1)]
-    for m in range(1, n_blocks):
-        total = n * width + tail
-        if t.size and total.min() < (1.0 - MIN_BLOCK_GAIN) * best:
-            i = int(np.argmin(total))
-            best, chain = int(total[i]), [i]
-            for level in range(m - 1, 0, -1):
-                chain.append(int(nxt[level][chain[-1]]))
-            edges = [n, *(int(rows_up[k]) for k in chain)]
-            plan = _blocks_from_edges(edges, [*(int(width[k]) for k in chain), k_top])
-        if m == n_blocks - 1 or not t.size:
-            break
-        step = rows_up[:, None] * (width[None, :] - width[:, None]) + tail[None, :]
-        step = np.where(np.arange(t.size)[None, :] > np.arange(t.size)[:, None], step, np.inf)
-        nxt.append(np.argmin(step, axis=1))
-        tail = np.min(step, axis=1)
-    return plan
-
-
-def initial_spec(h, box, cfg, k_max=None) -> NeighbourSpec:
-    """Sizes for a start with smoothing lengths ``h`` (host arrays)."""
-    h = np.asarray(h)
-    margin = cfg.h_margin
-    r_list = float(h.max()) * (1.0 + margin) * 1.15
-    skin = cfg.skin * float(h.mean())
-    if k_max is None:
-        k_max = 8
-    return NeighbourSpec(
-        box=float(box),
-        r_list=r_list,
-        skin=skin,
-        margin=margin,
-        k_max=int(k_max),
-        capacity_multiplier=cfg.capacity_multiplier,
-    )
+__all__ = [
+    "MIN_BLOCK_GAIN",
+    "Block",
+    "NeighbourBuilder",
+    "NeighbourSpec",
+    "Neighbours",
+    "PairList",
+    "block_width",
+    "map_blocks",
+    "minimum_image",
+    "pair_separations",
+    "plan_blocks",
+    "quiet_jaxmd",
+    "row_values",
+]

@@ -15,7 +15,7 @@ import numpy as np
 from .config import Config, Params
 from .density import h_tolerance, nominal_h, solve_h
 from .kernel import volume_factor
-from .neighbours import NeighbourBuilder, Neighbours, NeighbourSpec, initial_spec, plan_blocks
+from .neighbours import NeighbourBuilder, Neighbours, NeighbourSpec, plan_blocks
 from .state import State
 
 
@@ -130,3 +130,21 @@ def widened_spec(spec: NeighbourSpec, nbrs: Neighbours, n: int) -> NeighbourSpec
     have caused without raising an overflow flag."""
     extra = max(16, 2 * spec.extra_capacity, int(nbrs.big.max_occupancy) // 2)
     return spec.widened(1.25, n).grown(extra_capacity=extra)
+
+
+def initial_spec(h, box, cfg, k_max=None) -> NeighbourSpec:
+    """Sizes for a start with smoothing lengths ``h`` (host arrays)."""
+    h = np.asarray(h)
+    margin = cfg.h_margin
+    r_list = float(h.max()) * (1.0 + margin) * 1.15
+    skin = cfg.skin * float(h.mean())
+    if k_max is None:
+        k_max = 8
+    return NeighbourSpec(
+        box=float(box),
+        r_list=r_list,
+        skin=skin,
+        margin=margin,
+        k_max=int(k_max),
+        capacity_multiplier=cfg.capacity_multiplier,
+    )
