@@ -4,8 +4,12 @@ from __future__ import annotations
 
 from typing import Any
 
+import jax
+import jax.numpy as jnp
+
 from jaxsph.scenes import registry
 from jaxsph.scenes.registry import SceneSetup
+from jaxsph.simulation import setup
 
 
 def scene_parameters(name: str, **overrides: Any) -> dict[str, Any]:
@@ -28,11 +32,6 @@ def build_scene(name: str, **overrides: Any) -> SceneSetup:
 def setup_scene(name: str, *, dtype=None, **overrides: Any):
     """``(sim, carry)`` at t = 0 for scene ``name`` (see :func:`build_scene`); ``dtype``
     defaults to the scene's ("float64" unless overridden)."""
-    import jax
-    import jax.numpy as jnp
-
-    from jaxsph.simulation import setup
-
     s = build_scene(name, **overrides)
     dtype = jnp.dtype(dtype or s.dtype)
     if dtype == jnp.float64 and not jax.config.read("jax_enable_x64"):

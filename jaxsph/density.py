@@ -121,7 +121,7 @@ def solve_h(
     def residual(h, rho):
         return h**dim * rho / target(mass, n_ngb) - 1.0
 
-    def newton_from(h, rho, drho, x=pos, m=mass, n=n_ngb):
+    def newton_from(h, rho, drho, m=mass, n=n_ngb):
         g = jnp.log(h**dim * rho / target(m, n))
         slope = dim + h * drho / rho
         slope = jnp.maximum(slope, 0.1 * dim)  # floor; the step is clipped below
@@ -135,7 +135,7 @@ def solve_h(
 
         def newton(_, hh):
             rho, drho, _ = evaluate_at(hh, x, m, n)
-            return newton_from(hh, rho, drho, x, m, n)[0]
+            return newton_from(hh, rho, drho, m, n)[0]
 
         h = jax.lax.fori_loop(0, iters, newton, sg(h))
         rho, exact, drho = evaluate_at(h, x, m, n)
@@ -193,17 +193,15 @@ def _at_root_jvp(cfg, primals, tangents):
     _, dpos, dmass, dn, _, _ = tangents
     dim = pos.shape[1]
 
-    def g_of(x, m, n):
-        r = _evaluate(h, x, m, n, pairs, box, cfg)[0]
-        return jnp.log(h**dim * r * kernel.volume_factor(dim) / (n * jnp.mean(m)))
-
-    _, dg = jax.jvp(g_of, (pos, mass, n_ngb), (dpos, dmass, dn))
-    dh = -h * dg / (dim + h * exact / rho)
-
     def at(hh, x, m, n):
         return _evaluate(hh, x, m, n, pairs, box, cfg)
 
-    out, dout = jax.jvp(at, (h, pos, mass, n_ngb), (dh, dpos, dmass, dn))
+    out, tangent_of = jax.linearize(at, h, pos, mass, n_ngb)  # one summation, two tangents
+    d_at_fixed_h = tangent_of(jnp.zeros_like(h), dpos, dmass, dn)
+    # g = ln(V h^d rho / (n_ngb mean m)) at fixed h
+    dg = d_at_fixed_h[0] / out[0] - dn / n_ngb - jnp.mean(dmass) / jnp.mean(mass)
+    dh = -h * dg / (dim + h * exact / rho)
+    dout = tangent_of(dh, dpos, dmass, dn)
     return (h, *out), (dh, *dout)
 
 

@@ -37,7 +37,7 @@ Carry = integrate.Carry
 
 def trouble(carry: Carry):
     """True (a traced bool) when the neighbour list overflowed or its reach became too short."""
-    return carry.nbrs.overflow | carry.nbrs.cutoff_short
+    return integrate.neighbour_trouble(carry.nbrs)
 
 
 def healthy(carry: Carry):

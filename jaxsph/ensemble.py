@@ -147,14 +147,14 @@ def advance_ensemble(
                 grown_spec(ens.cfg, ens.spec, member(out, b).nbrs, member(out, b).state)
                 for b in np.flatnonzero(trouble)
             ]
-            ens = _resized(ens, carry, specs)
+            ens = _resized(ens, specs)
             carry = carry._replace(nbrs=ens.fresh_neighbours(carry))
             continue
         codes = np.asarray(out.status.code)
         if (codes & errors.H_SOLVE).any() and redos < 2:
             redos += 1
             b = int(np.flatnonzero(codes & errors.H_SOLVE)[0])
-            ens = _resized(ens, carry, [widened_spec(ens.spec, member(carry, b).nbrs, ens.n)])
+            ens = _resized(ens, [widened_spec(ens.spec, member(carry, b).nbrs, ens.n)])
             carry = carry._replace(nbrs=ens.fresh_neighbours(carry))
             continue
         for b in np.flatnonzero(codes):
@@ -198,32 +198,32 @@ def _stack(carries: Sequence[Carry]) -> Carry:
     return jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *carries)
 
 
+def _covering(specs: Sequence[NeighbourSpec], *, k_max: int, blocks) -> NeighbourSpec:
+    """The first of ``specs`` with the widest reach, margin and jax-md headroom of them all."""
+    return specs[0].grown(
+        r_list=max(s.r_list for s in specs),
+        margin=max(s.margin for s in specs),
+        extra_capacity=max(s.extra_capacity for s in specs),
+        k_max=k_max,
+        blocks=blocks,
+    )
+
+
 def _common_spec(cfg: Config, sims: Sequence[Simulation], nbrs: Sequence[Neighbours]):
     """The smallest spec every member fits: widest reach and margins, blocks planned from the
     elementwise maximum of the members' sorted neighbour counts."""
     specs = [s.spec for s in sims]
     counts = np.max(np.stack([np.asarray(x.counts) for x in nbrs]), axis=0)
     k_fit, blocks = plan_blocks(counts, cfg.neighbour_blocks, cfg.capacity_multiplier)
-    return specs[0].grown(
-        r_list=max(s.r_list for s in specs),
-        margin=max(s.margin for s in specs),
-        extra_capacity=max(s.extra_capacity for s in specs),
-        k_max=max(k_fit, *(s.k_max for s in specs)),
-        blocks=blocks,
-    )
+    return _covering(specs, k_max=max(k_fit, *(s.k_max for s in specs)), blocks=blocks)
 
 
-def _resized(ens: Ensemble, carry: Carry, specs: Sequence[NeighbourSpec]) -> Ensemble:
-    """An ensemble whose spec covers the current one and every spec in ``specs``."""
-    spec = ens.spec
-    for s in specs:
-        spec = spec.grown(
-            r_list=max(spec.r_list, s.r_list),
-            margin=max(spec.margin, s.margin),
-            extra_capacity=max(spec.extra_capacity, s.extra_capacity),
-            k_max=max(spec.k_max, s.k_max),
-            blocks=s.blocks if s.k_max >= spec.k_max else spec.blocks,
-        )
+def _resized(ens: Ensemble, specs: Sequence[NeighbourSpec]) -> Ensemble:
+    """An ensemble whose spec covers the current one and every spec in ``specs``; the row
+    blocks are those of the widest spec (the last of equally wide ones)."""
+    every = [ens.spec, *specs]
+    widest = max(reversed(every), key=lambda s: s.k_max)
+    spec = _covering(every, k_max=widest.k_max, blocks=widest.blocks)
     return Ensemble(ens.cfg, spec, ens.n, ens.size)
 
 
