@@ -58,12 +58,19 @@ class Config:
       in 3D and off in 1D/2D where no constants are published.
     - ``bias_dh_consistent``: include the correction's h-derivative in ∂ρ/∂h (True: the force
       is then exactly −∇ of the energy; False is Gadget-4's, 8% of max |F| off at N_ngb = 40).
+    - ``cohesion_range``: λ of the Nugent & Posch (2000) split (1.0: the paper's model, no
+      extra pass). λ > 1 takes the cohesive −aρ² of Eq. 11 and −aρ of Eq. 12 from a density
+      ρ̄ summed with support H = λ h, in Lagrangian form (:mod:`jaxsph.cohesion`); the
+      neighbour list then reaches λ times farther (λ^d times the pairs in every pass).
 
     **Time integration** (Eq. 13):
     - ``eta_acc, eta_courant, eta_u`` = (0.0025, 0.15, 0.1); ``eta_cond`` (0.05) is the
       explicit-conduction limit Δt ≤ η_c ρ k_B h² / κ.
     - ``dt_max`` (1e-4), ``dt_min`` (1e-9: a smaller criterion stops the run).
     - ``fixed_dt``: always step with ``dt_max`` (False).
+    - ``dt_overshoot`` (1.0): with ``fixed_dt``, the run stops (error naming step, time and
+      particles) once ``dt_max`` exceeds ``dt_overshoot`` times a particle's Eq. 13 step; a
+      forced step above the criteria is detected, not integrated into a NaN.
 
     **Smoothing-length solve and neighbours**:
     - ``h_linearised`` (True): per step one density summation at the predicted h plus a
@@ -95,6 +102,7 @@ class Config:
     fixed_particles: bool = False
     bias_correction: bool | None = None
     bias_dh_consistent: bool = True
+    cohesion_range: float = 1.0
     eta_acc: float = 0.0025
     eta_courant: float = 0.15
     eta_u: float = 0.1
@@ -102,6 +110,7 @@ class Config:
     dt_max: float = 1e-4
     dt_min: float = 1e-9
     fixed_dt: bool = False
+    dt_overshoot: float = 1.0
     h_linearised: bool = True
     h_iters: int = 1
     h_extra_iters: int = 20
@@ -124,6 +133,11 @@ class Config:
     def use_conduction(self) -> bool:
         """Static: is a conduction pass compiled at all (off for κ = 0)."""
         return self.conduction and float(self.kappa) != 0.0
+
+    @property
+    def use_cohesion(self) -> bool:
+        """Static: is the long-range cohesion pass compiled (λ = ``cohesion_range`` > 1)."""
+        return float(self.cohesion_range) != 1.0
 
     @property
     def use_viscosity(self) -> bool:
@@ -150,8 +164,10 @@ class Config:
         _check(self.b > 0, "b", self.b, "> 0")
         _check(self.k_B > 0, "k_B", self.k_B, "> 0")
         _check(self.T0 > 0, "T0", self.T0, "> 0")
+        _check(self.cohesion_range >= 1, "cohesion_range", self.cohesion_range, ">= 1")
         _check(self.dt_max > 0, "dt_max", self.dt_max, "> 0")
         _check(0 < self.dt_min <= self.dt_max, "dt_min", self.dt_min, "in (0, dt_max]")
+        _check(self.dt_overshoot > 0, "dt_overshoot", self.dt_overshoot, "> 0")
         for k in ("eta_acc", "eta_courant", "eta_u", "eta_cond", "h_tol", "h_margin", "skin"):
             _check(getattr(self, k) > 0, k, getattr(self, k), "> 0")
         _check(

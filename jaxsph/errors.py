@@ -12,6 +12,7 @@ DENSITY = 2
 TEMPERATURE = 4
 H_SOLVE = 8
 TIMESTEP = 16
+DT_FORCED = 64
 
 MESSAGES = {
     NAN: "NaN or Inf in the particle state",
@@ -19,6 +20,10 @@ MESSAGES = {
     TEMPERATURE: "temperature fell to <= 0 (u <= u_min)",
     H_SOLVE: "smoothing-length iteration did not converge",
     TIMESTEP: "timestep collapsed below dt_min",
+    DT_FORCED: (
+        "the forced step dt_max (fixed_dt) exceeds the Eq. 13 criteria by more than "
+        "dt_overshoot; lower dt_max, raise dt_overshoot or drop fixed_dt"
+    ),
 }
 
 N_REPORTED = 5

@@ -21,6 +21,7 @@ from .sizing import grown_spec, initial_density, support_estimate, widened_spec
 from .state import State
 from .step import (
     Carry,
+    failure_status,
     initial_rates,
     make_dynamic_step,
     make_static_step,
@@ -127,6 +128,7 @@ def setup(cfg: Config, pos, mass, *, vel=None, u=None, T=None, ids=None, dtype=N
     )
     state = jax.jit(refresh_eos)(state, params)
     state = initial_rates(cfg, state, nbrs, params)
+    errors.raise_if_failed(jax.jit(failure_status, static_argnames="cfg")(state, params, cfg))
     sim = Simulation(cfg, spec, n)
     return sim, Carry(state, nbrs, errors.Status.healthy(dtype))
 
@@ -138,13 +140,17 @@ def advance(
     *,
     steps_per_chunk: int | None = None,
     retries: int = 2,
+    max_grows: int = 8,
 ):
     """Run to ``t_target`` on the host; raise :class:`~jaxsph.errors.SimulationError` on failure.
 
     A chunk whose neighbour list overflowed (or reached too short) is redone from its start
     with a larger list. A chunk that failed in the h solve is redone up to ``retries`` times
     with wider lists too: pairs dropped by a full list can make the solve fail before the
-    overflow flag is seen. Redos are deterministic, so restarts stay bitwise equal.
+    overflow flag is seen. Redos are deterministic, so restarts stay bitwise equal. A chunk
+    that still overflows after ``max_grows`` enlargements in a row (particles piling up, as in
+    a blow-up) stops the run with :class:`~jaxsph.errors.NeighbourListError` instead of
+    growing the list without end.
 
     **Returns:** ``(sim, carry)``; ``sim`` may be a re-sized simulation.
     """
@@ -154,13 +160,17 @@ def advance(
         steps_per_chunk = max(1, min(2000, math.ceil(remaining / cfg.dt_max * (1 + 1e-9))))
     params = cfg.params(carry.state.time.dtype)
     target = jnp.asarray(t_target, carry.state.time.dtype)
-    redos = 0
+    redos = grows = 0
     while float(carry.state.time) < float(target):  # compare in the run's dtype (float32)
         out = sim.chunk_fn(steps_per_chunk)(carry, params, target)
         if bool(neighbour_trouble(out.nbrs)):
+            grows += 1
+            if grows > max_grows:
+                _raise_runaway(out, grows - 1, sim)
             sim = sim.grown(out.nbrs, out.state)
             carry = carry._replace(nbrs=sim.fresh_neighbours(carry.state))
             continue
+        grows = 0
         code = int(out.status.code)
         if code & errors.H_SOLVE and redos < retries:
             redos += 1
@@ -170,3 +180,19 @@ def advance(
         errors.raise_if_failed(out.status)
         carry = out
     return sim, carry
+
+
+def _raise_runaway(out: Carry, grows: int, sim: Simulation):
+    """Stop a run whose neighbour list overflows again and again (see :func:`advance`)."""
+    step, time = int(out.state.step), float(out.state.time)
+    raise errors.NeighbourListError(
+        f"the neighbour list still overflowed after {grows} enlargements (up to "
+        f"{sim.spec.k_max} neighbours per particle) in the chunk ending at step {step}, "
+        f"t = {time:.6g}: particles are piling up, which is a blow-up rather than a dense "
+        "phase; lower dt_max or check the initial state",
+        code=errors.NEIGHBOURS,
+        step=step,
+        time=time,
+        count=0,
+        particles=[],
+    )

@@ -28,12 +28,12 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from . import eos, errors, forces, timestep
+from . import cohesion, eos, errors, forces, timestep
 from .batching import member_cond
 from .config import Config, Params
 from .density import h_tolerance, solve_h
 from .neighbours import NeighbourBuilder, Neighbours
-from .state import State
+from .state import State, cohesive_density
 from .thermostat import apply_thermostat, scaled_temperatures
 
 
@@ -44,7 +44,10 @@ class Carry(NamedTuple):
 
 
 def refresh_eos(state: State, params: Params) -> State:
-    """T, P, c from the current u and rho (paper Eqs. 11, 12)."""
+    """T, P, c from the current u and rho (paper Eqs. 11, 12); with the cohesion option (a
+    state holding ``rho_coh``) those of :func:`jaxsph.cohesion.refresh_eos`."""
+    if state.rho_coh is not None:
+        return cohesion.refresh_eos(state, params)
     T = eos.temperature(state.u, state.rho, params.a, params.k_B)
     P = eos.pressure(state.rho, T, params.a, params.b, params.k_B)
     c = eos.sound_speed(state.rho, T, params.a, params.b, params.k_B)
@@ -67,6 +70,8 @@ def _failure(state: State, residual, dt_i, params: Params, cfg: Config):
         (errors.H_SOLVE, residual > h_tolerance(cfg, state.u.dtype)),
         (errors.TIMESTEP, dt_i < params.dt_min),
     ]
+    if cfg.fixed_dt:
+        checks.append((errors.DT_FORCED, params.dt_max > cfg.dt_overshoot * dt_i))
     code = jnp.zeros((), jnp.int32)
     bad = jnp.zeros(state.u.shape, bool)
     for c, b in checks:
@@ -75,19 +80,31 @@ def _failure(state: State, residual, dt_i, params: Params, cfg: Config):
     return code, bad
 
 
+def failure_status(state: State, params: Params, cfg: Config) -> errors.Status:
+    """The checks of :func:`_failure` on a given state (e.g. the initial one) as a Status."""
+    dt_i = timestep.particle_timesteps(
+        state, params, dynamic=not cfg.fixed_particles, conduction=cfg.use_conduction
+    )
+    code, bad = _failure(state, jnp.zeros_like(state.u), dt_i, params, cfg)
+    return _status(state, code, bad)
+
+
+def _status(state: State, code, bad) -> errors.Status:
+    """The failure record of ``state``: its step and time, and the first bad particles."""
+    return errors.Status(
+        code=code,
+        step=state.step.astype(jnp.int32),
+        time=state.time,
+        count=jnp.sum(bad).astype(jnp.int32),
+        first=jnp.nonzero(bad, size=errors.N_REPORTED, fill_value=-1)[0].astype(jnp.int32),
+    )
+
+
 def _commit(old: Carry, new_state: State, new_nbrs: Neighbours, code, bad, batched=False) -> Carry:
     """Take the new state if healthy, else keep the old one and record the failure."""
 
     def fail(_):
-        first = jnp.nonzero(bad, size=errors.N_REPORTED, fill_value=-1)[0].astype(jnp.int32)
-        status = errors.Status(
-            code=code,
-            step=new_state.step.astype(jnp.int32),
-            time=new_state.time,
-            count=jnp.sum(bad).astype(jnp.int32),
-            first=first,
-        )
-        return old._replace(status=status)
+        return old._replace(status=_status(new_state, code, bad))
 
     # A step taken with a troubled neighbour list is not judged: the driver redoes the chunk
     # with a larger list, so the trouble flags must survive (and stop the scan).
@@ -109,9 +126,10 @@ def _finish(state: State, residual, params: Params, cfg: Config):
 
 
 def _predicted_temperature(u_pred, state: State, params: Params, cfg: Config):
-    """T at which a step's rates are evaluated: T(u_pred, rho), rescaled to mean T0 when the
-    thermostat is on (Eq. 14; what the state will hold after :func:`_finish`, to O(Δt²))."""
-    T = eos.temperature(u_pred, state.rho, params.a, params.k_B)
+    """T at which a step's rates are evaluated: T(u_pred, rho) (rho_bar with the cohesion
+    option), rescaled to mean T0 when the thermostat is on (Eq. 14; what the state will hold
+    after :func:`_finish`, to O(Δt²))."""
+    T = eos.temperature(u_pred, cohesive_density(state), params.a, params.k_B)
     return scaled_temperatures(T, state.mass, params.T0) if cfg.thermostat else T
 
 
@@ -180,9 +198,19 @@ def make_dynamic_step(cfg: Config, builder: NeighbourBuilder, *, batched: bool =
         cap_hit = jnp.any((dens.h >= h_cap) & (dens.residual > h_tolerance(cfg, pos.dtype)))
         nbrs = nbrs._replace(cutoff_short=nbrs.cutoff_short | cap_hit)
 
-        T = _predicted_temperature(u_pred, s._replace(rho=dens.rho), params, cfg)
-        P = eos.pressure(dens.rho, T, params.a, params.b, params.k_B)
-        c = eos.sound_speed(dens.rho, T, params.a, params.b, params.k_B)
+        coh, terms = None, {}
+        if cfg.use_cohesion:  # the long-range density pass (jaxsph.cohesion)
+            coh = cohesion.cohesive_density(
+                pos, s.mass, dens.h, dens.rho, dens.f, nbrs.pairs, box, params.n_ngb, cfg
+            )
+            terms = {"cohesion": (coh.zeta, coh.H)}
+        rho_coh = None if coh is None else coh.rho
+        T = _predicted_temperature(u_pred, s._replace(rho=dens.rho, rho_coh=rho_coh), params, cfg)
+        if cfg.use_cohesion:
+            P, c = cohesion.force_eos(dens.rho, T, params)
+        else:
+            P = eos.pressure(dens.rho, T, params.a, params.b, params.k_B)
+            c = eos.sound_speed(dens.rho, T, params.a, params.b, params.k_B)
         rates = forces.all_rates(
             nbrs.pairs,
             pos,

@@ -3,7 +3,7 @@
 import jax.numpy as jnp
 import pytest
 
-from jaxsph import errors, integrate
+from jaxsph import errors, integrate, timestep
 from jaxsph.config import Config
 
 from ._systems import setup_system
@@ -48,3 +48,39 @@ def test_advance_raises_with_step_time_and_particles(system):
     with pytest.raises(errors.SimulationError) as e:
         integrate.advance(sim, carry._replace(state=s._replace(u=u)), 0.01)
     assert e.value.step == 1 and 5 in e.value.particles and "t = " in str(e.value)
+
+
+def _criterion(sim, carry):
+    """The smallest Eq. 13 step min_i Δt_i of the carried state."""
+    s = carry.state
+    cfg = sim.cfg
+    dt_i = timestep.particle_timesteps(s, cfg.params(), dynamic=True, conduction=cfg.use_conduction)
+    return float(jnp.min(dt_i))
+
+
+def test_a_forced_step_above_the_criteria_stops_at_setup():
+    # the adaptive run's first step is min_i Δt_i; forcing 2.5 times that is refused at step 0
+    cfg = Config(dim=2, n_ngb=20, T0=0.9, dt_max=1.0)
+    sim, carry = setup_system(cfg, 12, T=0.9, jitter=0.2)
+    dt0 = _criterion(sim, carry)
+    forced = cfg.replace(fixed_dt=True, dt_max=2.5 * dt0)
+    with pytest.raises(errors.SimulationError, match="step 0.*fixed_dt") as e:
+        setup_system(forced, 12, T=0.9, jitter=0.2)
+    assert e.value.code & errors.DT_FORCED and e.value.count >= 1
+
+
+def test_a_forced_step_overtaken_by_the_flow_stops_the_run_with_a_good_state():
+    # a spinodal quench (T = 0.8 at rho = 0.5) speeds up: a Δt forced at 0.8 of the initial
+    # criterion is exceeded later; the run stops there, keeping the last good state
+    cfg = Config(dim=2, n_ngb=20, T0=0.8, dt_max=1.0, kappa=0.0)
+    sim, carry = setup_system(cfg, 16, T=0.8, jitter=0.2)
+    dt = 0.8 * _criterion(sim, carry)
+    sim, carry = setup_system(cfg.replace(fixed_dt=True, dt_max=dt), 16, T=0.8, jitter=0.2)
+    out = sim.chunk_fn(400)(carry, sim.cfg.params(), jnp.asarray(1.0))
+    assert int(out.status.code) == errors.DT_FORCED and int(out.status.step) > 1
+    # the kept state is the last one that obeys the criterion, one step before the stop
+    assert int(out.state.step) == int(out.status.step) - 1
+    assert bool(jnp.all(jnp.isfinite(out.state.u))) and _criterion(sim, out) >= dt
+    with pytest.raises(errors.SimulationError, match="fixed_dt") as e:
+        integrate.advance(sim, carry, 1.0, steps_per_chunk=50)
+    assert e.value.step == int(out.status.step)
