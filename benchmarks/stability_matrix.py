@@ -9,15 +9,16 @@ error, the largest density, the first bad step) and the message. Writes ``stabil
 ``stability.json`` into DIR. Nothing is asserted: this is a report (the fast checks of the same
 behaviour live in the test suite).
 
-First version (issue #10): deep and near-critical quenches, stiff conduction, α, a forced Δt,
-float32 against float64. Not yet here: colliding slabs towards ρ = 1/b, N up to the machine's
-limit, and 3D.
+Cases (issue #10): deep and near-critical quenches, stiff conduction, α, forced Δt, float32
+against float64, colliding liquid slabs towards ρ = 1/b (2D and 3D), a 3D deep quench, and 2D
+particle counts up to 10^6 (a few steps each; ``--big-n`` to change).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -29,7 +30,7 @@ import numpy as np
 B = 0.5  # van der Waals b: rho < 1/b
 
 
-def cases(n: int) -> list[dict]:
+def cases(n: int, big_n=(10_000, 100_000, 1_000_000)) -> list[dict]:
     base = {"dim": 2, "n": n, "n_ngb": 20}
     out = []
     for T0 in (0.6, 0.5, 0.4):
@@ -49,15 +50,66 @@ def cases(n: int) -> list[dict]:
         )
     for alpha in (0.0, 0.1, 1.0, 3.0):
         out.append({"name": f"alpha={alpha:g}", "scene": "spinodal", **base, "alpha": alpha})
+    for dt in (0.05, 0.01):  # the first is 2.5x the start's Courant step; the second later
+        out.append(
+            {
+                "name": f"forced dt = {dt:g} (fixed_dt)",
+                "scene": "spinodal",
+                **base,
+                "fixed_dt": True,
+                "dt_max": dt,
+            }
+        )
+    for v in (1.0, 3.0, 10.0, 30.0):  # the liquid's sound speed is about 1.6
+        out.append(
+            {
+                "name": f"colliding slabs v={v:g}",
+                "scene": "collision",
+                **base,
+                "n": 2 * n,
+                "v_impact": v,
+                "t_end": min(0.3, 1.5 / v),
+                "out_every": min(0.01, 0.05 / v),
+            }
+        )
     out.append(
         {
-            "name": "forced dt = 0.05 (fixed_dt)",
-            "scene": "spinodal",
-            **base,
-            "fixed_dt": True,
-            "dt_max": 0.05,
+            "name": "3D colliding slabs v=3",
+            "scene": "collision",
+            "dim": 3,
+            "n": 8000,
+            "n_ngb": 60,
+            "v_impact": 3.0,
+            "t_end": 0.15,
+            "out_every": 0.01,
         }
     )
+    out.append(
+        {
+            "name": "3D deep quench T0=0.5",
+            "scene": "spinodal",
+            "dim": 3,
+            "n": 4000,
+            "n_ngb": 60,
+            "T0": 0.5,
+            "dt_max": 1e-3,
+            "t_end": 0.5,
+            "out_every": 0.05,
+        }
+    )
+    for size in big_n:  # lattice starts (no glass to relax), a few steps each
+        out.append(
+            {
+                "name": f"N = {size} (2D slabs)",
+                "scene": "collision",
+                "dim": 2,
+                "n": size,
+                "n_ngb": 20,
+                "dtype": "float32",
+                "t_end": 5e-3,
+                "out_every": 5e-3,
+            }
+        )
     for dtype in ("float32", "float64"):
         out.append(
             {
@@ -82,9 +134,14 @@ def run_case(case: dict, where: Path) -> dict:
         if k not in ("name", "scene"):
             sets += ["--set", f"{k}={str(v).lower() if isinstance(v, bool) else v}"]
     cmd = [sys.executable, "-m", "jaxsph", "run", case["scene"], *sets, "--out", str(where)]
+    rss = where.parent / f"{where.name}.rss"
+    if shutil.which("time") or Path("/usr/bin/time").exists():  # GNU time: peak RSS in KiB
+        cmd = ["/usr/bin/time", "-f", "%M", "-o", str(rss), *cmd]
     t0 = time.perf_counter()
     done = subprocess.run(cmd, capture_output=True, text=True, timeout=1800)
     row = {"name": case["name"], "exit": done.returncode, "wall_s": time.perf_counter() - t0}
+    if rss.exists() and rss.read_text().strip().splitlines():
+        row["peak_rss_mb"] = int(rss.read_text().split()[-1]) / 1024
     err = [line for line in done.stderr.splitlines() if line.startswith("jaxsph:")]
     row["message"] = err[-1] if done.returncode else ""
     row["outcome"] = {0: "completed", 1: "stopped", 2: "refused"}.get(done.returncode, "crashed")
@@ -108,7 +165,7 @@ def _figures(case: dict, where: Path) -> dict:
     out["dt_min"] = float(np.min(s["dt"]))
     snaps = list_snapshots(where)
     last = read_snapshot(snaps[-1])
-    out["rho_max_b"] = float(np.max(last.rho) * B)
+    out["rho_max_b"] = float(np.max(s["rho_max"]) * B)  # over the whole run
     out["T_min"] = float(np.min(last.T))
     if case["scene"] == "conduction":
         out["sum_mu_rel_change"] = float(abs(s["E_int"][-1] / s["E_int"][0] - 1.0))
@@ -118,17 +175,20 @@ def _figures(case: dict, where: Path) -> dict:
         out["profile_mae"] = float(
             np.mean(np.abs(T - offset - conduction_profile(x, t[-1], chi=chi)))
         )
-    elif not case.get("thermostat", True):
+    elif not case.get("thermostat", case["scene"] == "spinodal"):
         out["energy_drift_rel"] = float(abs(E[-1] / E[0] - 1.0))
+    if case["scene"] == "spinodal":
+        out["rho_liq"], out["rho_vap"] = float(s["rho_med_liq"][-1]), float(s["rho_med_vap"][-1])
     return out
 
 
 def _md(rows) -> str:
-    keys = ("t_reached", "steps", "dt_min", "rho_max_b", "T_min")
-    extra = ("sum_mu_rel_change", "profile_mae", "energy_drift_rel")
+    keys = ("t_reached", "steps", "dt_min", "rho_max_b", "T_min", "wall_s", "peak_rss_mb")
+    extra = ("sum_mu_rel_change", "profile_mae", "energy_drift_rel", "rho_liq", "rho_vap")
     lines = [
-        "| case | outcome | t reached | steps | min dt | max rho b | min T | figure | message |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| case | outcome | t reached | steps | min dt | max rho b | min T | wall s | peak RSS MB "
+        "| figure | message |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         fig = "; ".join(f"{k} {r[k]:.2g}" for k in extra if k in r)
@@ -144,11 +204,12 @@ def main(argv=None):
     ap.add_argument("--out", type=Path, default=None)
     ap.add_argument("--n", type=int, default=400)
     ap.add_argument("--only", nargs="*", default=None, help="substrings of case names")
+    ap.add_argument("--big-n", type=int, nargs="*", default=[10_000, 100_000, 1_000_000])
     args = ap.parse_args(argv)
     out = args.out or Path(tempfile.mkdtemp(prefix="stability_"))
     out.mkdir(parents=True, exist_ok=True)
     rows = []
-    for i, case in enumerate(cases(args.n)):
+    for i, case in enumerate(cases(args.n, tuple(args.big_n))):
         if args.only and not any(s in case["name"] for s in args.only):
             continue
         row = run_case(case, out / f"case_{i:02d}")

@@ -39,4 +39,4 @@ def setup_scene(name: str, *, dtype=None, **overrides: Any):
             f"scene {name!r} runs in float64 but JAX has x64 off: call "
             "jax.config.update('jax_enable_x64', True) first, or pass dtype='float32'"
         )
-    return setup(s.config, s.pos, s.mass, u=s.u, T=s.T, dtype=dtype)
+    return setup(s.config, s.pos, s.mass, vel=s.vel, u=s.u, T=s.T, dtype=dtype)

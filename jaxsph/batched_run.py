@@ -51,6 +51,7 @@ def run_members(
         np.stack([s.mass for s in setups]),
         T=None if setups[0].T is None else [s.T for s in setups],
         u=None if setups[0].u is None else np.stack([s.u for s in setups]),
+        vel=None if setups[0].vel is None else np.stack([s.vel for s in setups]),
         dtype=dtype,
     )
     values = {k: [getattr(s.config, k) for s in setups] for k in _PARAM_FIELDS}

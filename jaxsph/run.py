@@ -155,9 +155,17 @@ def run(
     """Run ``scene`` from t = 0 into a new output directory ``outdir``; ``started`` is the
     ``time.perf_counter()`` the wall time counts from (default: now)."""
     ctx = new_context(scene, outdir, progress, started)
-    sim, carry = setup(scene.config, scene.pos, scene.mass, u=scene.u, T=scene.T, dtype=ctx.dtype)
+    sim, carry = setup(
+        scene.config, scene.pos, scene.mass, vel=scene.vel, u=scene.u, T=scene.T, dtype=ctx.dtype
+    )
     write_output(ctx, 0, sim, carry)
     return _drive(ctx, sim, carry, 0)
+
+
+def series_columns(scene: str) -> tuple[str, ...]:
+    """The ``series.csv`` columns of a run of ``scene``: the common ones and the scene's own."""
+    extra = registry.get_scene(scene).series
+    return SERIES_COLUMNS + (tuple(extra[0]) if extra is not None else ())
 
 
 def new_context(scene: SceneSetup, outdir, progress=None, started=None) -> _Context:
@@ -175,7 +183,7 @@ def new_context(scene: SceneSetup, outdir, progress=None, started=None) -> _Cont
         dtype=_dtype(scene.dtype),
         wall_before=0.0,
         started=_time.perf_counter() if started is None else started,
-        series=SeriesWriter(outdir, SERIES_COLUMNS),
+        series=SeriesWriter(outdir, series_columns(scene.name)),
         progress=progress,
     )
 
@@ -210,7 +218,7 @@ def restart_run(outdir, *, t_end: float | None = None, progress: ProgressFn | No
     _require_restartable(params["t_end"], t_now)
     for stale in list_snapshots(outdir)[index + 1 :]:
         stale.unlink()
-    series = SeriesWriter(outdir, SERIES_COLUMNS)
+    series = SeriesWriter(outdir, series_columns(scene))
     series.truncate_after(int(carry.state.step))
     write_run_info(outdir, scene, params, status="running")
     ctx = _Context(
@@ -291,6 +299,9 @@ def write_output(ctx: _Context, index: int, sim: Simulation, carry: Carry) -> No
     row = {"time": float(s.time), "step": int(s.step), "dt": float(s.dt)}
     row.update({k: diag[k] for k in SERIES_COLUMNS if k in diag})
     row["n_flagged"] = int(carry.status.count)
+    extra = registry.get_scene(ctx.scene).series
+    if extra is not None:
+        row.update(extra[1](s.pos, s.rho, s.T, s.P, s.h, s.mass, cfg.box, ctx.params))
     ctx.series.append(row)
     save_checkpoint(
         ctx.outdir / CHECKPOINT_NAME,

@@ -21,7 +21,6 @@ from .sizing import grown_spec, initial_density, support_estimate, widened_spec
 from .state import State
 from .step import (
     Carry,
-    failure_status,
     initial_rates,
     make_dynamic_step,
     make_static_step,
@@ -128,7 +127,6 @@ def setup(cfg: Config, pos, mass, *, vel=None, u=None, T=None, ids=None, dtype=N
     )
     state = jax.jit(refresh_eos)(state, params)
     state = initial_rates(cfg, state, nbrs, params)
-    errors.raise_if_failed(jax.jit(failure_status, static_argnames="cfg")(state, params, cfg))
     sim = Simulation(cfg, spec, n)
     return sim, Carry(state, nbrs, errors.Status.healthy(dtype))
 

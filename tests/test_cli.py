@@ -50,8 +50,10 @@ def test_scenes_prints_one_line_per_scene(capsys):
     names = [line.split()[0] for line in lines]
     assert names == [
         "default",
+        "collision",
         "conduction",
         "conduction-dynamic",
+        "slab",
         "spinodal",
         "quench-sweep",
         "seed-sweep",

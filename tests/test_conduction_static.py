@@ -12,12 +12,20 @@ from jaxsph.scenes.glass import glass
 from jaxsph.scenes.lattice import lattice
 
 
-def _static_run(thermostat, t_end=1.0):
+def _static_run(thermostat, t_end=1.0, kappa=0.01, dt_max=5e-3):
     n, rho0 = 2500, 1.5
     pos = glass(2, n, 40, 0)  # the paper's set-up: a relaxed glass (sheet §8)
     T_init = np.where(pos[:, 0] < 0.5, 0.8, 1.0)
     u = eos.internal_energy(T_init, rho0, 2.0, 1.0)  # from the nominal rho0 (sheet §8)
-    cfg = Config(dim=2, n_ngb=40, fixed_particles=True, thermostat=thermostat, T0=0.9, dt_max=5e-3)
+    cfg = Config(
+        dim=2,
+        n_ngb=40,
+        fixed_particles=True,
+        thermostat=thermostat,
+        T0=0.9,
+        dt_max=dt_max,
+        kappa=kappa,
+    )
     sim, carry = integrate.setup(cfg, pos, rho0 / n, u=jnp.asarray(u))
     s0 = carry.state
     sim, carry = integrate.advance(sim, carry, t_end)
@@ -45,6 +53,25 @@ def test_profile_matches_periodic_erf_solution(thermostat):
     # issue #2 asks for < 1% of Delta T = 0.2; on this glass we measure 1.8e-4 (no thermostat)
     # and 2.3e-4 (thermostat), so 1e-3 is half the issue's bound and 4x what we reach.
     assert mae < 1e-3, mae
+
+
+def test_stiff_conduction_is_limited_by_its_timestep_and_stays_exact():
+    """κ = 10 (1000 times the paper's) to the same χ t as the paper's test at t = 1: the
+    conduction-driven criteria (Δt ≤ η_c ρ k h² / κ, and η_u (u - u_min)/|du/dt| with du/dt
+    the conduction rate) take over from Δt_max; Σ m u is still conserved and the profile
+    still matches the erf solution."""
+    kappa = 10.0
+    s0, s = _static_run(False, t_end=1e-3, kappa=kappa, dt_max=1e-2)
+    limit = float(jnp.min(0.05 * s.rho * s.h**2 / kappa))  # Config.eta_cond = 0.05
+    # measured: Δt = 3.72e-5 (the u criterion) against the conduction limit 3.82e-5
+    assert 0.8 * limit < float(s.dt) <= limit and int(s.step) >= 1e-3 / limit
+    E0, E1 = float(jnp.sum(s0.mass * s0.u)), float(jnp.sum(s.mass * s.u))
+    assert abs(E1 - E0) < 1e-13 * float(jnp.sum(s.mass * jnp.abs(s.u)))
+    x, T_sph, _ = binned_profile(np.asarray(s.pos[:, 0]), np.asarray(s.T), n_bins=50)
+    T_exact = conduction_profile(x, 1e-3, chi=kappa / 1.5)
+    offset = float(np.mean(T_sph - T_exact))
+    # the same bound as the paper-κ test above: the error is set by the glass, not by κ
+    assert float(np.mean(np.abs(T_sph - offset - T_exact))) < 1e-3
 
 
 def test_conduction_integration_is_second_order_in_dt():

@@ -58,15 +58,18 @@ def _criterion(sim, carry):
     return float(jnp.min(dt_i))
 
 
-def test_a_forced_step_above_the_criteria_stops_at_setup():
-    # the adaptive run's first step is min_i Δt_i; forcing 2.5 times that is refused at step 0
+def test_a_forced_step_above_the_criteria_stops_at_the_first_step():
+    # the adaptive run's first step is min_i Δt_i; forcing 2.5 times that is refused at step 1
+    # (the step is taken, then rejected: the initial state stays the last good one)
     cfg = Config(dim=2, n_ngb=20, T0=0.9, dt_max=1.0)
     sim, carry = setup_system(cfg, 12, T=0.9, jitter=0.2)
     dt0 = _criterion(sim, carry)
-    forced = cfg.replace(fixed_dt=True, dt_max=2.5 * dt0)
-    with pytest.raises(errors.SimulationError, match="step 0.*fixed_dt") as e:
-        setup_system(forced, 12, T=0.9, jitter=0.2)
-    assert e.value.code & errors.DT_FORCED and e.value.count >= 1
+    sim, carry = setup_system(cfg.replace(fixed_dt=True, dt_max=2.5 * dt0), 12, T=0.9, jitter=0.2)
+    out = _one_chunk(sim, carry)
+    assert int(out.status.code) & errors.DT_FORCED and int(out.status.step) == 1
+    assert int(out.state.step) == 0
+    with pytest.raises(errors.SimulationError, match="step 1.*fixed_dt"):
+        errors.raise_if_failed(out.status)
 
 
 def test_a_forced_step_overtaken_by_the_flow_stops_the_run_with_a_good_state():

@@ -206,3 +206,36 @@ def test_corrupt_entry_is_rebuilt(cached, corrupt, reason):
 
 def _key_args():
     return dict(dim=TINY["dim"], n=TINY["n"], n_ngb=TINY["n_ngb"], seed=TINY["seed"], box=1.0)
+
+
+# --- the relaxation stopped at a target noise (the paper's glass, sheet §10) --------------------
+
+
+@pytest.mark.parametrize("target", [1.1e-3, 4e-3])
+def test_relaxation_stops_at_the_target_noise(target):
+    """The stopped glass's adaptive-h sigma_rho/rho is the target: never above it (the stop is
+    the first state at or below it) and at most 1% below (the last step is bisected 6 times,
+    2^-6 of a step's change, <= 15% measured, i.e. < 0.25%, plus its non-linearity)."""
+    n, k, box = SMALL[2]
+    pos = g.relax_glass(2, n, k, seed=0, box=box, noise_target=target)
+    noise = g.density_noise(pos, box, k, 2)
+    assert 0.99 * target <= noise <= target
+    assert np.all(pos >= 0.0) and np.all(pos < box)
+    assert _min_pair_distance(pos, box) > 0.5 * box * n ** (-1.0 / 2)
+
+
+def test_target_below_the_relaxed_floor_gives_the_relaxed_glass(relaxed):
+    n, k, _ = SMALL[2]
+    np.testing.assert_array_equal(g.relax_glass(2, n, k, seed=0, noise_target=1e-9), relaxed[2])
+
+
+def test_noise_target_is_part_of_the_cache_key(tmp_path):
+    plain = g.cache_key(**_key_args())
+    assert "noise_target" not in plain  # fully relaxed entries keep their old key and file
+    stopped = g.cache_key(**_key_args(), noise_target=1.1e-3)
+    assert stopped["noise_target"] == 1.1e-3
+    assert g.cache_path(tmp_path, stopped) != g.cache_path(tmp_path, plain)
+    pos = g.glass(**TINY, cache_dir=tmp_path, noise_target=5e-3)
+    (path,) = tmp_path.glob("glass_*.npz")
+    assert g._read_entry(path, g.cache_key(**_key_args(), noise_target=5e-3)).shape == pos.shape
+    assert g.density_noise(pos, 1.0, TINY["n_ngb"], 2) <= 5e-3

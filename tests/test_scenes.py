@@ -17,6 +17,8 @@ def test_every_scene_is_listed_with_default_first():
     assert names[0] == "default"
     assert set(names) == {
         "default",
+        "collision",
+        "slab",
         "conduction",
         "conduction-dynamic",
         "spinodal",

@@ -2,18 +2,29 @@
 
 A particle is liquid when rho_i > rho_t, with rho_t = rho_c = 1/(3b) = 2/3 in the paper's
 units, and vapour otherwise (sheet §9). Pure numpy; inputs are per-particle arrays.
+
+For a flat liquid slab in its vapour (sheet §13), :func:`slab_interfaces` locates the two
+interfaces on the density profile along one axis and :func:`bulk_phases` measures each phase
+away from them: densities, temperatures, pressures (Eq. 11) and chemical potentials (the
+specific Gibbs energy of sheet §6), and the liquid fraction.
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+
+from .thermo import gibbs
 
 __all__ = [
     "binned_profile",
+    "bulk_phases",
     "demixing_markers",
     "phase_labels",
     "phase_stats",
     "rho_threshold",
+    "slab_interfaces",
 ]
 
 
@@ -93,3 +104,128 @@ def binned_profile(x, values, n_bins=50, box=1.0):
         mean = np.where(count > 0, total / count, np.nan)
     centres = (np.arange(n_bins) + 0.5) * box / n_bins
     return centres, mean, count
+
+
+def _profile_bins(n: int, dim: int) -> int:
+    """Default bin count of a slab profile: about one bin per mean particle spacing, 8 to 64."""
+    return int(min(64, max(8, round(n ** (1.0 / dim)))))
+
+
+def slab_interfaces(x, rho, box=1.0, rho_t=2.0 / 3.0, n_bins=None, dim=2):
+    """The two interfaces of a liquid slab normal to x: (x_rise, x_fall), NaN if none.
+
+    The per-particle density (SPH rho_i, sheet §2) is averaged in ``n_bins`` equal bins of x
+    (:func:`binned_profile`; default about one bin per mean particle spacing, N^(1/dim), 8 to
+    64; an empty bin counts as vapour). The slab is the longest periodic run of bins above
+    ``rho_t`` (= rho_c, the sheet §9 phase threshold); each interface is where the profile
+    crosses ``rho_t``, linearly interpolated between the bin centres on either side. The
+    liquid occupies (x_rise, x_fall) taken in increasing x modulo ``box`` (so x_fall < x_rise
+    when the slab straddles x = 0). Both are NaN when no bin, or every bin, is liquid.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    n_bins = _profile_bins(x.size, dim) if n_bins is None else int(n_bins)
+    centres, prof, _ = binned_profile(x, rho, n_bins, box)
+    prof = np.where(np.isfinite(prof), prof, 0.0)
+    above = prof > rho_t
+    if above.all() or not above.any():
+        return math.nan, math.nan
+    # Longest periodic run of liquid bins: unroll from a vapour bin so no run wraps.
+    shift = int(np.flatnonzero(~above)[0])
+    rolled = np.roll(above, -shift)
+    padded = np.concatenate([[False], rolled, [False]]).astype(np.int8)
+    starts = np.flatnonzero(np.diff(padded) == 1)
+    ends = np.flatnonzero(np.diff(padded) == -1) - 1
+    k = int(np.argmax(ends - starts))
+    first, last = (starts[k] + shift) % n_bins, (ends[k] + shift) % n_bins
+    dx = box / n_bins
+
+    def crossing(lo_bin, hi_bin):
+        """x where the profile crosses rho_t between adjacent bins lo_bin -> hi_bin."""
+        p_lo, p_hi = prof[lo_bin], prof[hi_bin]
+        frac = (rho_t - p_lo) / (p_hi - p_lo)
+        return float(np.mod(centres[lo_bin] + frac * dx, box))
+
+    return crossing((first - 1) % n_bins, first), crossing(last, (last + 1) % n_bins)
+
+
+def _periodic_distance(x, x0, box):
+    d = np.abs(np.mod(x - x0, box))
+    return np.minimum(d, box - d)
+
+
+def bulk_phases(
+    pos,
+    rho,
+    T,
+    P,
+    h,
+    mass,
+    box=1.0,
+    *,
+    axis=0,
+    rho_t=2.0 / 3.0,
+    margin=2.0,
+    core=0.25,
+    n_bins=None,
+    a=2.0,
+    b=0.5,
+    k_B=1.0,
+):
+    """Bulk liquid and vapour of a liquid slab in its vapour, away from both interfaces.
+
+    **Arguments:**
+    - `pos` [N, d], `rho`, `T`, `P`, `h`, `mass` [N]: particle positions, SPH densities,
+      temperatures, pressures (the engine's, Eq. 11), support radii and masses.
+    - `box`: periodic box side; `axis`: the axis normal to the slab.
+    - `rho_t`: phase threshold (rho_c, sheet §9) for the interfaces and the liquid fraction.
+    - `margin`: a phase's bulk is its region's particles farther than ``margin`` times the
+      region's median support radius from the nearest interface, but the cut is capped at
+      (1 - ``core``) of the region's half-width, so at least its central ``core`` fraction
+      stays (a vapour h ~ 0.15 - 0.2 in the small 2D and 3D slabs would otherwise leave none).
+    - `n_bins`: bins of the profile that locates the interfaces (:func:`slab_interfaces`).
+    - `a, b, k_B`: the vdW constants.
+
+    **Returns:** a dict of floats (NaN for an empty bulk, and for everything but the liquid
+    fraction when no slab is found):
+    - ``x_rise, x_fall``: the interfaces; ``phi_liq``: the slab's width over ``box``;
+    - ``x_liq``: the liquid *mass* fraction, particles with rho_i > rho_t (the sheet §9
+      label; interfacial particles count by their own density); ``x_liq_slab``: the mass
+      fraction between the interfaces;
+    - per phase (``liq``, ``vap``): ``n_bulk_*`` (count), ``rho_*`` (median density, sheet
+      §9), ``T_*`` (mean temperature), ``P_*`` (median pressure), ``mu_*`` (median of
+      g(rho_i, T_i), the vdW chemical potential per unit mass, sheet §6) and ``cut_*`` (the
+      distance cut used).
+    """
+    pos = np.asarray(pos, dtype=np.float64)
+    rho, T, P, h, mass = (np.asarray(v, dtype=np.float64) for v in (rho, T, P, h, mass))
+    dim = pos.shape[1]
+    x = np.mod(pos[:, axis], box)
+    total = float(np.sum(mass))
+    out = {"x_liq": float(np.sum(mass[rho > rho_t]) / total)}
+    x_rise, x_fall = slab_interfaces(x, rho, box, rho_t, n_bins, dim)
+    out.update(x_rise=x_rise, x_fall=x_fall)
+    names = ("phi_liq", "x_liq_slab") + tuple(
+        f"{q}_{ph}" for ph in ("liq", "vap") for q in ("n_bulk", "rho", "T", "P", "mu", "cut")
+    )
+    if not math.isfinite(x_rise):
+        return {**out, **dict.fromkeys(names, math.nan)}
+    width = float(np.mod(x_fall - x_rise, box))
+    inside = np.mod(x - x_rise, box) < width
+    dist = np.minimum(_periodic_distance(x, x_rise, box), _periodic_distance(x, x_fall, box))
+    out["phi_liq"] = width / box
+    out["x_liq_slab"] = float(np.sum(mass[inside]) / total)
+    mu = gibbs(rho, T, a, b, k_B)
+    for ph, region, half in (("liq", inside, 0.5 * width), ("vap", ~inside, 0.5 * (box - width))):
+        h_med = float(np.median(h[region])) if np.any(region) else 0.0
+        cut = min(margin * h_med, (1.0 - core) * half)
+        bulk = region & (dist > cut)
+        out[f"n_bulk_{ph}"] = int(np.count_nonzero(bulk))
+        out[f"cut_{ph}"] = cut
+        for key, values, fn in (
+            ("rho", rho, np.median),
+            ("T", T, np.mean),
+            ("P", P, np.median),
+            ("mu", mu, np.median),
+        ):
+            out[f"{key}_{ph}"] = _masked_stat(fn, values, bulk)
+    return out

@@ -1,6 +1,8 @@
 """Built-in scenes (initial conditions and run metadata) and their registry."""
 
+from jaxsph.scenes import collision as collision
 from jaxsph.scenes import conduction as conduction
+from jaxsph.scenes import slab as slab
 from jaxsph.scenes import spinodal as spinodal
 from jaxsph.scenes.registry import Scene as Scene
 from jaxsph.scenes.registry import SceneSetup as SceneSetup
@@ -8,4 +10,14 @@ from jaxsph.scenes.registry import get_scene as get_scene
 from jaxsph.scenes.registry import resolve as resolve
 from jaxsph.scenes.registry import scene_names as scene_names
 
-__all__ = ["Scene", "SceneSetup", "conduction", "get_scene", "resolve", "scene_names", "spinodal"]
+__all__ = [
+    "Scene",
+    "SceneSetup",
+    "collision",
+    "conduction",
+    "get_scene",
+    "resolve",
+    "scene_names",
+    "slab",
+    "spinodal",
+]

@@ -18,6 +18,17 @@ i.e. m a_i = -dE/dr_i with ``E = m sum_i [-p0 / rho_i + (rho_i - mean(rho))^2 / 
 ``p0`` is annealed from 1 to a small floor ``p_min`` (halving every ``p_half`` steps). The
 dynamics are velocity damped and run in jit-compiled ``lax.scan`` chunks over a jax-md dense
 neighbour list; a chunk whose list overflowed is redone after reallocating with more room.
+
+The fully relaxed glass is much quieter than the paper's (2D, N = 2000, n_ngb = 30: 1.7e-4
+against sigma_rho/rho ~ 1.1e-3, sheet §10), and spinodal growth starts from that noise.
+``noise_target`` stops the relaxation instead at the first step whose adaptive-h SPH noise
+(:func:`density_noise`, what the simulation sees) is at or below the target: the chunk in which
+the in-jit fixed-h0 noise first comes within 10% of it is replayed one step at a time (the
+fixed-h0 noise is 1-8% below the adaptive one there), each step then measured on the host. A
+damped step can lower the noise by up to ~15% early in the anneal, so the last step is cut
+short: the positions are moved the fraction of it (found by bisection) that reaches the target.
+It is a relaxation stopped early, not added white noise: the density field keeps the glass's
+spectrum.
 """
 
 from __future__ import annotations
@@ -44,6 +55,15 @@ from jaxsph.neighbours import minimum_image
 
 #: Changes whenever the relaxation changes its output; part of the cache key.
 ALGORITHM_VERSION = "glass-v2"
+
+
+#: With a noise target, the step-by-step replay starts once the in-jit fixed-h0 noise is within
+#: this factor of the target (the adaptive-h noise that is tested is 1-8% above the fixed-h0
+#: one near 1e-3), and gives up (returning the lowest-noise state) after this many chunks.
+NEAR_TARGET = 1.1
+MAX_STEPWISE = 3
+#: Bisections of the last step (each one host-side noise measurement).
+PARTIAL_ITERS = 6
 
 
 class RelaxState(NamedTuple):
@@ -183,6 +203,7 @@ def relax_glass(
     tol: float = 0.01,
     patience: int = 2,
     log=None,
+    noise_target: float | None = None,
 ) -> np.ndarray:
     """Relax uniform random positions into a glass in a periodic box (dim = 1, 2 or 3).
 
@@ -203,41 +224,92 @@ def relax_glass(
     - `tol, patience`: once p0 = p_min, stop when ``patience`` chunks in a row lower the best
       fixed-h0 noise by less than the fraction ``tol``.
     - `log`: optional callable ``log(step, p0, noise)`` called after every chunk.
+    - `noise_target`: if given (> 0), stop at the first step whose adaptive-h noise
+      sigma_rho/rho (:func:`density_noise`) is <= this (module docstring); a target below what
+      the full relaxation reaches gives the fully relaxed glass.
 
-    **Returns:** float64 positions [n, dim] in [0, box)^dim, the lowest-noise state seen.
+    **Returns:** float64 positions [n, dim] in [0, box)^dim: the lowest-noise state seen, or
+    with ``noise_target`` the first state at or below the target.
     """
     h0 = support_radius(dim, n, n_ngb, box)
     if not h0 < 0.5 * box:
         raise ValueError(f"h0 = {h0:.3g} is not below box/2: use more particles or fewer n_ngb")
+    if noise_target is not None and not 0.0 < noise_target < 1.0:
+        raise ValueError(f"noise_target = {noise_target!r} is not in (0, 1)")
     p_min = (0.1 if dim == 1 else 3e-3) if p_min is None else p_min
     dyn = Dynamics(dim, n, float(box), h0, dt, damping, skin, max_dx, chunk)
     with jax.enable_x64(True):
         pos = jnp.asarray(random_positions(dim, n, seed, box))
-        return _relax(dyn, pos, steps, p_min, p_half, tol, patience, log)
+        measure = None
+        if noise_target is not None:
+
+            def measure(p):
+                return density_noise(np.asarray(p), box, n_ngb, dim)
+
+        return _relax(dyn, pos, steps, p_min, p_half, tol, patience, log, noise_target, measure)
 
 
-def _relax(dyn: Dynamics, pos, steps, p_min, p_half, tol, patience, log):
-    """Run chunks from ``pos`` until the stopping rule of ``relax_glass`` (x64 enabled)."""
+def _relax(
+    dyn: Dynamics, pos, steps, p_min, p_half, tol, patience, log, noise_target=None, measure=None
+):
+    """Run chunks from ``pos`` until the stopping rule of ``relax_glass`` (x64 enabled).
+
+    With ``noise_target``, the chunk whose fixed-h0 noise first falls to ``NEAR_TARGET`` times
+    the target is replayed step by step; the first step after which ``measure(pos)`` (the
+    host-side adaptive-h noise) is at or below the target is cut short by
+    :func:`_partial_step`.
+    """
     neighbor_fn, chunk_fn = _compiled(dyn)
     state = RelaxState(pos, jnp.zeros_like(pos))
     extra = 0
     nbrs = neighbor_fn.allocate(state.pos)
     best_pos, best, stale, done = np.asarray(pos), np.inf, 0, 0
-    while done < steps and stale < patience:
-        p0 = _pressure_schedule(done, dyn.chunk, p_min, p_half)
+    near = -np.inf if noise_target is None else NEAR_TARGET * noise_target
+    stepwise = 0  # steps replayed one at a time since the target came near
+    while done < steps and stale < patience and stepwise <= MAX_STEPWISE * dyn.chunk:
+        length = 1 if stepwise else dyn.chunk
+        p0 = _pressure_schedule(done, length, p_min, p_half)
         new_state, new_nbrs, noise = chunk_fn(state, nbrs, jnp.asarray(p0))
         if new_nbrs.did_buffer_overflow:  # redo the chunk with a larger list
             extra += max(8, nbrs.idx.shape[1])  # each new shape recompiles: grow fast
             nbrs = neighbor_fn.allocate(state.pos, extra_capacity=extra)
             continue
-        state, nbrs, noise, done = new_state, new_nbrs, float(noise), done + dyn.chunk
-        if p0[0] <= p_min:
+        noise = float(noise)
+        if noise <= near and not stepwise:
+            stepwise = 1  # replay this chunk from its start, one step at a time
+            continue
+        before, state, nbrs, done = state.pos, new_state, new_nbrs, done + length
+        if stepwise:
+            stepwise += 1
+            if noise <= near and measure(state.pos) <= noise_target:
+                return _partial_step(before, state.pos, dyn.box, noise_target, measure)
+        elif p0[0] <= p_min:
             stale = stale + 1 if noise > best * (1.0 - tol) else 0
         if noise < best:
             best_pos, best = np.asarray(state.pos), noise
         if log is not None:
             log(done, float(p0[-1]), noise)
     return _wrap(best_pos, dyn.box)
+
+
+def _partial_step(before, after, box, target, measure, iters=PARTIAL_ITERS) -> np.ndarray:
+    """The fraction lam of the last step, before + lam (after - before), whose noise is the target.
+
+    Bisection on lam in [0, 1] (``measure(after) <= target < measure(before)``; the step is
+    taken along the minimum-image displacement), so the stop lands within 2^-iters of one
+    step's noise change of the target; returns the wrapped positions at the lower-noise end.
+    """
+    before = np.asarray(before, dtype=np.float64)
+    delta = np.asarray(after, dtype=np.float64) - before
+    delta -= box * np.round(delta / box)
+    lo, hi = 0.0, 1.0  # noise(lo) > target >= noise(hi)
+    for _ in range(iters):
+        mid = 0.5 * (lo + hi)
+        if measure(_wrap(before + mid * delta, box)) <= target:
+            hi = mid
+        else:
+            lo = mid
+    return _wrap(before + hi * delta, box)
 
 
 def _pair_list(pos, box, cutoff):
@@ -321,9 +393,15 @@ def default_cache_dir() -> Path:
     return Path(env) if env else Path.home() / ".cache" / "jaxsph"
 
 
-def cache_key(dim: int, n: int, n_ngb: float, seed: int, box: float) -> dict:
-    """Everything that determines a cached glass, including the algorithm version."""
-    return {
+def cache_key(
+    dim: int, n: int, n_ngb: float, seed: int, box: float, noise_target: float | None = None
+) -> dict:
+    """Everything that determines a cached glass, including the algorithm version.
+
+    A ``noise_target`` (the stopped relaxation) is part of the key; the fully relaxed glass
+    (``None``) keeps the key it always had, so existing cache entries stay valid.
+    """
+    key = {
         "dim": int(dim),
         "n": int(n),
         "n_ngb": float(n_ngb),
@@ -331,6 +409,9 @@ def cache_key(dim: int, n: int, n_ngb: float, seed: int, box: float) -> dict:
         "box": float(box),
         "version": ALGORITHM_VERSION,
     }
+    if noise_target is not None:
+        key["noise_target"] = float(noise_target)
+    return key
 
 
 def cache_path(cache_dir: Path, key: dict) -> Path:
@@ -373,20 +454,29 @@ def _read_entry(path: Path, key: dict) -> np.ndarray:
 
 
 def glass(
-    dim: int, n: int, n_ngb: float, seed: int, box: float = 1.0, cache_dir=None
+    dim: int,
+    n: int,
+    n_ngb: float,
+    seed: int,
+    box: float = 1.0,
+    cache_dir=None,
+    noise_target: float | None = None,
 ) -> np.ndarray:
     """A relaxed glass (``relax_glass`` defaults) from the on-disk cache, built if missing.
 
-    The cache is ``cache_dir``, else ``$JAXSPH_CACHE_DIR``, else ``~/.cache/jaxsph``. A corrupt,
-    truncated or mismatched entry is reported with ``warnings.warn``, rebuilt and overwritten.
+    ``noise_target`` (> 0) stops the relaxation at that adaptive-h sigma_rho/rho (module
+    docstring); ``None`` or 0 relaxes fully. The cache is ``cache_dir``, else
+    ``$JAXSPH_CACHE_DIR``, else ``~/.cache/jaxsph``. A corrupt, truncated or mismatched entry
+    is reported with ``warnings.warn``, rebuilt and overwritten.
     """
-    key = cache_key(dim, n, n_ngb, seed, box)
+    noise_target = noise_target or None  # 0 means fully relaxed
+    key = cache_key(dim, n, n_ngb, seed, box, noise_target)
     path = cache_path(Path(cache_dir) if cache_dir is not None else default_cache_dir(), key)
     if path.exists():
         try:
             return _read_entry(path, key)
         except ValueError as err:
             warnings.warn(f"glass cache entry {path} is invalid ({err}); rebuilding", stacklevel=2)
-    pos = relax_glass(dim, n, n_ngb, seed, box)
+    pos = relax_glass(dim, n, n_ngb, seed, box, noise_target=noise_target)
     _write_entry(path, pos, key, density_noise(pos, box, n_ngb, dim))
     return pos

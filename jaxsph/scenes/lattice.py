@@ -53,3 +53,61 @@ def slab(
         pts = np.stack([g.ravel() for g in grids], axis=1)
         parts.append(pts + rng.normal(0.0, jitter * step, pts.shape))
     return np.mod(np.concatenate(parts), box)
+
+
+def coexisting_slab(
+    n: int,
+    dim: int,
+    rho_liquid: float,
+    rho_vapour: float,
+    rho_mean: float,
+    *,
+    box: float = 1.0,
+    jitter: float = 0.1,
+    seed: int = 0,
+):
+    """A liquid slab in its vapour with the *exact* nominal phase densities (sheet §13 set-up).
+
+    Like :func:`slab`, a cell-centred lattice fills the slab (normal to x, centred at
+    box/2) and another the vapour, each rounded to whole cells for about ``n`` equal-mass
+    points at mean density ``rho_mean``. Then, instead of accepting the rounding in the
+    densities, the common mass and the slab width absorb it:
+
+        m = box^d / (N_l / rho_liquid + N_v / rho_vapour),   w = m N_l / (rho_liquid box^(d-1)),
+
+    so the liquid lattice has m N_l / (w box^(d-1)) = ``rho_liquid`` and the vapour
+    ``rho_vapour`` to rounding error; the mean density m (N_l + N_v) / box^d is ``rho_mean``
+    within the cell rounding. Each point is displaced by a Gaussian of ``jitter`` times its
+    lattice spacing.
+
+    **Returns:** (pos [N_l + N_v, d] in [0, box), mass per particle m, slab width w, N_l).
+    """
+    if not 0.0 < rho_vapour < rho_mean < rho_liquid:
+        raise ValueError(
+            f"need 0 < rho_vapour < rho_mean < rho_liquid, got {rho_vapour}, {rho_mean}, "
+            f"{rho_liquid}"
+        )
+    m0 = rho_mean * box**dim / n
+    w0 = box * (rho_mean - rho_vapour) / (rho_liquid - rho_vapour)
+    cells = []
+    for rho, length in ((rho_liquid, w0), (rho_vapour, box - w0)):
+        step = (m0 / rho) ** (1.0 / dim)
+        cells.append((max(1, round(length / step)), max(1, round(box / step))))
+    (nx_l, ny_l), (nx_v, ny_v) = cells
+    n_l, n_v = nx_l * ny_l ** (dim - 1), nx_v * ny_v ** (dim - 1)
+    mass = box**dim / (n_l / rho_liquid + n_v / rho_vapour)
+    width = mass * n_l / (rho_liquid * box ** (dim - 1))
+    rng = np.random.default_rng(seed)
+    parts = []
+    for (nx, ny), x0, length in (
+        ((nx_l, ny_l), 0.5 * (box - width), width),
+        ((nx_v, ny_v), 0.5 * (box + width), box - width),
+    ):
+        axes = [x0 + (np.arange(nx) + 0.5) * (length / nx)]
+        axes += [(np.arange(ny) + 0.5) * (box / ny)] * (dim - 1)
+        grids = np.meshgrid(*axes, indexing="ij")
+        pts = np.stack([g.ravel() for g in grids], axis=1)
+        spacing = (length / nx * (box / ny) ** (dim - 1)) ** (1.0 / dim)
+        parts.append(pts + rng.normal(0.0, jitter * spacing, pts.shape))
+    pos = np.mod(np.concatenate(parts), box)
+    return np.where(pos < box, pos, 0.0), float(mass), float(width), int(n_l)

@@ -48,6 +48,7 @@ class SceneSetup:
     - ``t_end``, ``out_every``: output times are k out_every up to t_end (and t_end itself).
     - ``dtype``: "float32" or "float64"; ``seed``: the PRNG seed.
     - ``parameters``: every resolved parameter (Config fields and scene keys), for /Parameters.
+    - ``vel``: initial velocities [N, dim] (None: at rest).
     """
 
     name: str
@@ -61,6 +62,7 @@ class SceneSetup:
     dtype: str
     seed: int
     parameters: dict[str, Any]
+    vel: np.ndarray | None = None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -72,6 +74,8 @@ class Scene:
     - ``build(params)``: a :class:`SceneSetup` from resolved parameters.
     - ``members(params)``: for a sweep, the (subdirectory, parameters) of each member run;
       None for a single run.
+    - ``series``: ``(columns, row)``, the scene's own ``series.csv`` columns and the function
+      ``row(pos, rho, T, P, h, mass, box, params)`` giving them for one output; None: none.
     """
 
     name: str
@@ -81,6 +85,7 @@ class Scene:
     keys: Mapping[str, str] = dataclasses.field(default_factory=dict)
     default_dim: int = 3
     members: Callable[[dict[str, Any]], list[tuple[str, dict[str, Any]]]] | None = None
+    series: tuple[tuple[str, ...], Callable[..., dict[str, float]]] | None = None
 
     def allowed_keys(self) -> dict[str, str]:
         """Every key this scene accepts, name -> kind."""

@@ -15,16 +15,28 @@ density (``setup(..., T=T0)``), so every particle starts exactly at T0 (sheet op
 3D defaults are the paper's (N = 1e5, n_ngb = 250, dt_max = 1e-4: GPU scale); 2D defaults are
 a resolution that runs on a laptop with the adaptive timestep (dt_max = 2e-3; after demixing the
 Eq. 13 Courant criterion binds at dt ~ 7e-4).
+
+The glass's relaxation is stopped at the paper's density noise, sigma_rho/rho = ``glass_noise``
+= 1.1e-3 by default (sheet §10; :func:`jaxsph.scenes.glass.glass`), since spinodal growth and so
+t_D start from that noise; ``glass_noise=0`` relaxes the glass fully (1.7e-4 in 2D at N = 2000,
+n_ngb = 30: the start of every run before this key existed).
 """
 
 from __future__ import annotations
 
 from typing import Any
 
+from jaxsph.config import ConfigError
 from jaxsph.scenes.registry import Scene, SceneSetup, particle_mass, register, split
 
 #: The paper's quench temperatures (Table II).
 PAPER_T0S = (0.6, 0.7, 0.75, 0.8, 0.85, 0.9, 0.95, 1.0, 1.05, 1.1)
+
+#: The paper's glass noise sigma_rho/rho (sheet §10: 5.7e-4 absolute at rho0 = 0.5).
+PAPER_GLASS_NOISE = 1.1e-3
+
+#: The scene key every spinodal scene has: the glass's target sigma_rho/rho (0: fully relaxed).
+KEYS = {"glass_noise": "float"}
 
 _SIZES = {
     2: {"n": 2000, "n_ngb": 30.0, "dt_max": 2e-3},
@@ -47,6 +59,7 @@ def _defaults(dim: int, **changes) -> dict[str, Any]:
         "out_every": 0.1 if dim == 2 else 0.2,
         "seed": 0,
         "dtype": "float64",
+        "glass_noise": PAPER_GLASS_NOISE,
     }
     return {**base, **changes}
 
@@ -56,7 +69,12 @@ def build(name: str, params: dict[str, Any]) -> SceneSetup:
     from jaxsph.scenes.glass import glass  # jax-md import deferred: `jaxsph scenes` stays fast
 
     cfg, p = split(params)
-    pos = glass(cfg.dim, p["n"], cfg.n_ngb, p["seed"], box=cfg.box)
+    noise = p["glass_noise"]
+    if not 0.0 <= noise < 0.1:
+        raise ConfigError(
+            f"invalid glass_noise = {noise!r}: allowed in [0, 0.1) (0: fully relaxed)"
+        )
+    pos = glass(cfg.dim, p["n"], cfg.n_ngb, p["seed"], box=cfg.box, noise_target=noise or None)
     return SceneSetup(
         name=name,
         config=cfg,
@@ -82,8 +100,6 @@ def _members(params, key, values, dirname, what):
     members = [(dirname(v), {**params, key: v}) for v in values]
     names = [m for m, _ in members]
     if len(set(names)) != len(names):
-        from jaxsph.config import ConfigError
-
         raise ConfigError(f"invalid {key}s = {tuple(values)!r}: allowed distinct {what}")
     return members
 
@@ -107,6 +123,7 @@ SPINODAL = register(
         ),
         defaults=_defaults,
         build=lambda params: build("spinodal", params),
+        keys=KEYS,
     )
 )
 
@@ -119,6 +136,7 @@ DEFAULT = register(
         ),
         defaults=lambda dim: _defaults(dim, **(DEFAULT_RUN if dim == 2 else {})),
         build=lambda params: build("default", params),
+        keys=KEYS,
         default_dim=2,
     )
 )
@@ -132,7 +150,7 @@ QUENCH_SWEEP = register(
         ),
         defaults=lambda dim: _defaults(dim, T0s=PAPER_T0S, batched=False),
         build=lambda params: build("quench-sweep", params),
-        keys={"T0s": "floats", "batched": "bool"},
+        keys={**KEYS, "T0s": "floats", "batched": "bool"},
         members=sweep_members,
     )
 )
@@ -146,7 +164,7 @@ SEED_SWEEP = register(
         ),
         defaults=lambda dim: _defaults(dim, seeds=(0, 1, 2, 3), batched=True),
         build=lambda params: build("seed-sweep", params),
-        keys={"seeds": "ints", "batched": "bool"},
+        keys={**KEYS, "seeds": "ints", "batched": "bool"},
         members=seed_members,
     )
 )
@@ -157,5 +175,6 @@ NUCLEATION = register(
         summary="spinodal set-up at T0 = 1.1, just below T_c: droplets nucleate (run to t = 50)",
         defaults=lambda dim: _defaults(dim, T0=1.1, t_end=50.0),
         build=lambda params: build("nucleation", params),
+        keys=KEYS,
     )
 )
