@@ -8,6 +8,7 @@ is passed to the step so that ``jax.grad`` can differentiate with respect to the
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import NamedTuple
 
 import jax.numpy as jnp
@@ -158,6 +159,15 @@ class Config:
             # 1D lists are searched over all pairs ([n, n] arrays; jax-md cells are 2D/3D)
             _check(self.dim > 1 or n <= 20000, "n", n, "<= 20000 in dim = 1 (all-pairs search)")
             _check(self.n_ngb < n, "n_ngb", self.n_ngb, f"< the particle count n = {n}")
+            # the cohesion pass's support λ h (nominal h) must stay below box / 2 (minimum image)
+            ball = {1: 2.0, 2: math.pi, 3: 4.0 * math.pi / 3.0}.get(self.dim, 1.0)
+            h = (self.n_ngb * self.box**self.dim / (ball * n)) ** (1.0 / self.dim)
+            _check(
+                self.cohesion_range * h < 0.5 * self.box or self.cohesion_range <= 1,
+                "cohesion_range",
+                self.cohesion_range,
+                f"< box / (2 h) = {0.5 * self.box / h:.3g} at n = {n} (minimum image)",
+            )
         _check(self.kappa >= 0, "kappa", self.kappa, ">= 0")
         _check(self.alpha >= 0, "alpha", self.alpha, ">= 0")
         _check(self.a >= 0, "a", self.a, ">= 0")

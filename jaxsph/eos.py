@@ -27,6 +27,21 @@ def pressure(rho, T, a, b, k_B):
     return rho * k_B * T / (1.0 - b * rho) - a * rho * rho
 
 
+def thermal_pressure(rho, T, b, k_B):
+    """The repulsive (thermal) part of Eq. 11, P_th = rho k T / (1 - b rho); the cohesion
+    option (:mod:`jaxsph.cohesion`) takes the -a rho^2 part from the long-range density."""
+    return rho * k_B * T / (1.0 - b * rho)
+
+
+def thermal_sound_speed(rho, T, b, k_B):
+    """c_th = sqrt((dP_th/drho)_s) = sqrt(2 k T) / (1 - b rho), c_v = k: the vdW adiabatic
+    c with its -2 a rho left out, an upper bound (c_th^2 = c_s^2 + 2 a rho) used as the signal
+    speed of the cohesion option (the cohesive force, smoothed over H, does not stiffen or
+    soften modes of wavelength ~h)."""
+    pos = T > 0.0
+    return jnp.where(pos, jnp.sqrt(2.0 * k_B * jnp.where(pos, T, 1.0)), 0.0) / (1.0 - b * rho)
+
+
 def sound_speed_sq(rho, T, a, b, k_B):
     """Adiabatic c_s^2 = (dP/drho)_s = 2 k T / (1 - b rho)^2 - 2 a rho (sheet §6, c_v = k)."""
     return 2.0 * k_B * T / (1.0 - b * rho) ** 2 - 2.0 * a * rho

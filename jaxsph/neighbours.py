@@ -2,7 +2,8 @@
 
 A jax-md dense list with a global cutoff ``r_list`` (>= max h (1 + margin)) is compacted at
 every rebuild into a short list holding only the pairs that can interact,
-r < max(h_i, h_j)(1 + margin) + skin. Guarantees, checked at run time:
+r < max(h_i, h_j)(1 + margin) + skin (times ``reach`` = λ on the h part with the cohesion
+option, whose pass needs support λ h). Guarantees, checked at run time:
 
 - a rebuild happens when any particle moved more than skin/2 since the last one, or when any
   h grew by more than margin/2; the h solve caps h at h_ref (1 + margin) and flags a hit;
@@ -54,7 +55,9 @@ class NeighbourSpec:
 
     ``blocks``: (rows, width) of the narrow row blocks, narrowest first; the remaining rows
     (the particles with the most neighbours) form the last block, ``k_max`` wide. Empty: one
-    block of all particles.
+    block of all particles. ``reach``: the list holds pairs within ``reach`` max(h_i, h_j)
+    (1 + margin) + skin (1; λ = ``Config.cohesion_range`` for the cohesion pass, whose support
+    is λ h).
     """
 
     box: float
@@ -65,6 +68,7 @@ class NeighbourSpec:
     capacity_multiplier: float = 1.3
     extra_capacity: int = 0
     blocks: tuple[tuple[int, int], ...] = ()
+    reach: float = 1.0
 
     def __post_init__(self):  # JSON gives lists; a static jit argument must be hashable
         object.__setattr__(self, "blocks", tuple((int(r), int(k)) for r, k in self.blocks))
@@ -245,7 +249,10 @@ def _compact(big_idx, pos, h, spec: NeighbourSpec):
     self_idx = jnp.arange(n, dtype=big_idx.dtype)
     j = jnp.where(valid, big_idx, self_idx[:, None])
     _, r2 = pair_separations(pos, j, spec.box)
-    reach = jnp.maximum(h[:, None], h[j]) * (1.0 + spec.margin) + spec.skin
+    reach = jnp.maximum(h[:, None], h[j]) * (1.0 + spec.margin)
+    if spec.reach != 1.0:  # static: the default list compiles as before
+        reach = spec.reach * reach
+    reach = reach + spec.skin
     keep = valid & (r2 < reach * reach)
     count = jnp.sum(keep, axis=1).astype(jnp.int32)
     layout = spec.layout(n)
@@ -332,7 +339,7 @@ class NeighbourBuilder:
             n_rebuilds=n_rebuilds,
             max_count=jnp.maximum(max_count, ranked[-1]),
             overflow=overflow | block_over | big.did_buffer_overflow.astype(bool),
-            cutoff_short=short | (jnp.max(h) * (1 + spec.margin) > spec.r_list),
+            cutoff_short=short | (jnp.max(h) * (1 + spec.margin) * spec.reach > spec.r_list),
             counts=counts,
         )
 

@@ -101,7 +101,10 @@ def _template_carry(sim: Simulation, cap: Mapping[str, Any], leaf_dtypes) -> Car
         cell_list_capacity=cap["cell_list_capacity"],
     )
     nbrs = nbrs._replace(big=big)
-    like = Carry(State(*[0] * len(State._fields)), nbrs, Status(*[0] * len(Status._fields)))
+    fields = dict.fromkeys(State._fields, 0)
+    if not sim.cfg.use_cohesion:
+        fields["rho_coh"] = None  # no leaf: the default run's checkpoint is unchanged
+    like = Carry(State(**fields), nbrs, Status(*[0] * len(Status._fields)))
     leaves, treedef = jax.tree_util.tree_flatten(like)
     if len(leaves) != len(leaf_dtypes):
         raise CheckpointError(

@@ -1,6 +1,7 @@
 """Neighbour-list sizing: the first h solve and the specs a list is allocated with.
 
-The jax-md list must reach every h (1 + margin); the compact row blocks are planned from the
+The jax-md list must reach every h (1 + margin) (λ h (1 + margin) with the cohesion option,
+``NeighbourSpec.reach``); the compact row blocks are planned from the
 measured neighbour counts (:func:`~jaxsph.neighbours.plan_blocks`).
 """
 
@@ -22,7 +23,7 @@ from .state import State
 def _sized_spec(cfg: Config, h_reach, k_max: int, base: NeighbourSpec | None = None):
     """A spec whose jax-md cutoff covers smoothing lengths up to ``h_reach`` (1 + margin)."""
     spec = base or initial_spec(h_reach, cfg.box, cfg)
-    r_list = float(jnp.max(h_reach)) * (1.0 + spec.margin) * 1.15
+    r_list = float(jnp.max(h_reach)) * (1.0 + spec.margin) * 1.15 * spec.reach
     return spec.grown(r_list=max(r_list, spec.r_list), k_max=k_max)
 
 
@@ -39,7 +40,7 @@ def _fit_neighbours(cfg: Config, pos, h, spec: NeighbourSpec, big=None):
     """
     for _ in range(20):
         builder = NeighbourBuilder(spec, pos.shape[0], cfg.dim)
-        if big is not None and float(jnp.max(h)) * (1 + spec.margin) <= spec.r_list:
+        if big is not None and float(jnp.max(h)) * (1 + spec.margin) * spec.reach <= spec.r_list:
             nbrs = builder.compact(big, pos, h)
         else:
             nbrs = builder.allocate(pos, h)
@@ -118,7 +119,7 @@ def grown_spec(cfg: Config, spec: NeighbourSpec, nbrs: Neighbours, state: State)
     margin, r_list = spec.margin, spec.r_list
     if bool(nbrs.cutoff_short):
         margin = min(2.0 * margin, 0.5)
-        r_list = max(r_list * 1.3, float(jnp.max(state.h)) * (1 + margin) * 1.15)
+        r_list = max(r_list * 1.3, float(jnp.max(state.h)) * (1 + margin) * 1.15 * spec.reach)
     return spec.grown(
         r_list=r_list, k_max=k_max, margin=margin, extra_capacity=extra, blocks=blocks
     )
@@ -136,7 +137,8 @@ def initial_spec(h, box, cfg, k_max=None) -> NeighbourSpec:
     """Sizes for a start with smoothing lengths ``h`` (host arrays)."""
     h = np.asarray(h)
     margin = cfg.h_margin
-    r_list = float(h.max()) * (1.0 + margin) * 1.15
+    reach = float(cfg.cohesion_range)  # the cohesion pass needs pairs within λ h
+    r_list = float(h.max()) * (1.0 + margin) * 1.15 * reach
     skin = cfg.skin * float(h.mean())
     if k_max is None:
         k_max = 8
@@ -147,4 +149,5 @@ def initial_spec(h, box, cfg, k_max=None) -> NeighbourSpec:
         margin=margin,
         k_max=int(k_max),
         capacity_multiplier=cfg.capacity_multiplier,
+        reach=reach,
     )

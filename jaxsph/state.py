@@ -20,6 +20,9 @@ class State(NamedTuple):
     - ``acc`` [N, d], ``dudt`` [N] (hydro + viscous), ``dudt_cond`` [N] (Eq. 9),
       ``vsig`` [N] maximum signal velocity, ``drho_dt`` [N] (predicts the next h).
     - ``ids`` [N] stable particle ids; ``time``, ``step``, ``dt`` (the next step's Δt) scalars.
+    - ``rho_coh`` [N]: the long-range density ρ̄ of the cohesion option
+      (:mod:`jaxsph.cohesion`, ``Config.cohesion_range`` > 1); None otherwise, so the default
+      run's pytree (and its checkpoints) hold no extra leaf.
     """
 
     pos: jnp.ndarray
@@ -41,6 +44,7 @@ class State(NamedTuple):
     time: jnp.ndarray
     step: jnp.ndarray
     dt: jnp.ndarray
+    rho_coh: jnp.ndarray | None = None
 
     @property
     def n(self) -> int:
@@ -49,6 +53,12 @@ class State(NamedTuple):
     @property
     def dim(self) -> int:
         return self.pos.shape[1]
+
+
+def cohesive_density(state: State):
+    """The density of the cohesive terms, u = k_B T - a rho_a (paper Eq. 12): ``rho_coh``
+    with the cohesion option, else ``rho``."""
+    return state.rho if state.rho_coh is None else state.rho_coh
 
 
 def kinetic_energy(state: State):

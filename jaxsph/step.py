@@ -1,7 +1,8 @@
 """One time step: kick-drift-kick leapfrog assembled from the enabled terms (sheet §7).
 
-- dynamic runs: kick, drift, neighbour update, h solve (Eqs. 5, 7), EOS, one pair pass for
-  Eqs. 6, 8 (+10, +9), kick, optional thermostat (Eq. 14);
+- dynamic runs: kick, drift, neighbour update, h solve (Eqs. 5, 7), [the long-range density
+  pass of ``cohesion_range`` > 1, :mod:`jaxsph.cohesion`], EOS, one pair pass for Eqs. 6, 8
+  (+10, +9, + the cohesive terms), kick, optional thermostat (Eq. 14);
 - ``fixed_particles`` (static conduction test): only the conduction pass (Eq. 9) and the
   optional thermostat; no momentum equation, no drift, no neighbour rebuild, no h solve.
 
@@ -80,15 +81,6 @@ def _failure(state: State, residual, dt_i, params: Params, cfg: Config):
     return code, bad
 
 
-def failure_status(state: State, params: Params, cfg: Config) -> errors.Status:
-    """The checks of :func:`_failure` on a given state (e.g. the initial one) as a Status."""
-    dt_i = timestep.particle_timesteps(
-        state, params, dynamic=not cfg.fixed_particles, conduction=cfg.use_conduction
-    )
-    code, bad = _failure(state, jnp.zeros_like(state.u), dt_i, params, cfg)
-    return _status(state, code, bad)
-
-
 def _status(state: State, code, bad) -> errors.Status:
     """The failure record of ``state``: its step and time, and the first bad particles."""
     return errors.Status(
@@ -118,9 +110,7 @@ def _finish(state: State, residual, params: Params, cfg: Config):
     if cfg.thermostat:
         state = apply_thermostat(state, params)
     state = refresh_eos(state, params)
-    dt_i = timestep.particle_timesteps(
-        state, params, dynamic=not cfg.fixed_particles, conduction=cfg.use_conduction
-    )
+    dt_i = timestep.of_config(state, params, cfg)
     dt = params.dt_max if cfg.fixed_dt else jnp.minimum(params.dt_max, jnp.min(dt_i))
     return state._replace(dt=jnp.asarray(dt, state.time.dtype)), dt_i
 
@@ -226,6 +216,7 @@ def make_dynamic_step(cfg: Config, builder: NeighbourBuilder, *, batched: bool =
             params,
             use_viscosity=cfg.use_viscosity,
             use_conduction=cfg.use_conduction,
+            **terms,
         )
         vel = vel_half + 0.5 * dt * rates.acc
         u = u_half + 0.5 * dt * rates.dudt
@@ -245,6 +236,7 @@ def make_dynamic_step(cfg: Config, builder: NeighbourBuilder, *, batched: bool =
             drho_dt=rates.drho_dt,
             time=s.time + dt,
             step=s.step + 1,
+            rho_coh=rho_coh,
         )
         new, dt_i = _finish(new, dens.residual, params, cfg)
         code, bad = _failure(new, dens.residual, dt_i, params, cfg)
@@ -258,9 +250,28 @@ def neighbour_trouble(nbrs: Neighbours):
     return nbrs.overflow | nbrs.cutoff_short
 
 
+def _initial_cohesion(cfg: Config, state: State, nbrs: Neighbours, params: Params):
+    """(state with rho_bar and its EOS, the pair pass's cohesion terms, thermal P) at t = 0."""
+    s = state
+    coh = cohesion.cohesive_density(
+        s.pos, s.mass, s.h, s.rho, s.f, nbrs.pairs, cfg.box, params.n_ngb, cfg
+    )
+    u = s.u + params.a * (s.rho - coh.rho) if s.rho_coh is None else s.u
+    state = refresh_eos(s._replace(u=u, rho_coh=coh.rho), params)
+    P = eos.thermal_pressure(state.rho, state.T, params.b, params.k_B)
+    return state, {"cohesion": (coh.zeta, coh.H)}, P
+
+
 @functools.partial(jax.jit, static_argnames="cfg")
 def initial_rates(cfg: Config, state: State, nbrs: Neighbours, params: Params) -> State:
-    """Rates and Δt of the initial state (the leapfrog needs a^0 and (du/dt)^0)."""
+    """Rates and Δt of the initial state (the leapfrog needs a^0 and (du/dt)^0).
+
+    With the cohesion option rho_bar is summed here; a state without it (fresh from ``setup``,
+    u = k T - a rho) is converted at fixed T, u <- u + a (rho - rho_bar)
+    (:mod:`jaxsph.cohesion`)."""
+    terms, P = {}, state.P
+    if cfg.use_cohesion:
+        state, terms, P = _initial_cohesion(cfg, state, nbrs, params)
     if cfg.fixed_particles:
         if cfg.use_conduction:
             s = state
@@ -278,18 +289,17 @@ def initial_rates(cfg: Config, state: State, nbrs: Neighbours, params: Params) -
             state.rho,
             state.f,
             state.T,
-            state.P,
+            P,
             state.c,
             cfg.box,
             params,
             use_viscosity=cfg.use_viscosity,
             use_conduction=cfg.use_conduction,
+            **terms,
         )
         state = state._replace(
             acc=r.acc, dudt=r.dudt, dudt_cond=r.dudt_cond, vsig=r.vsig, drho_dt=r.drho_dt
         )
-    dt_i = timestep.particle_timesteps(
-        state, params, dynamic=not cfg.fixed_particles, conduction=cfg.use_conduction
-    )
+    dt_i = timestep.of_config(state, params, cfg)
     dt = cfg.dt_max if cfg.fixed_dt else jnp.minimum(params.dt_max, jnp.min(dt_i))
     return state._replace(dt=jnp.asarray(dt, state.time.dtype))

@@ -3,7 +3,8 @@
     T_i' = T_i T0 / T_bar,      u_i <- u_i + k_B (T_i' - T_i)
 
 T_bar is the mass-weighted mean temperature (equal to the particle mean for equal masses).
-At fixed rho_i the update is exactly consistent with u = k_B T - a rho.
+At fixed rho_i the update is exactly consistent with u = k_B T - a rho. With the cohesion
+option (:mod:`jaxsph.cohesion`) u = k_B T - a rho_bar, and rho_bar takes rho's place.
 """
 
 from __future__ import annotations
@@ -12,7 +13,7 @@ import jax
 import jax.numpy as jnp
 
 from . import eos
-from .state import State
+from .state import State, cohesive_density
 
 
 def mean_temperature(T, mass):
@@ -34,5 +35,6 @@ def scale_temperatures(u, rho, mass, T0, a, k_B):
 @jax.jit
 def apply_thermostat(state: State, params) -> State:
     """The thermostat as a pure state transform; T is refreshed, P and c are left to the caller."""
-    u = scale_temperatures(state.u, state.rho, state.mass, params.T0, params.a, params.k_B)
-    return state._replace(u=u, T=eos.temperature(u, state.rho, params.a, params.k_B))
+    rho = cohesive_density(state)
+    u = scale_temperatures(state.u, rho, state.mass, params.T0, params.a, params.k_B)
+    return state._replace(u=u, T=eos.temperature(u, rho, params.a, params.k_B))

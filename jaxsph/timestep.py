@@ -41,3 +41,13 @@ def global_timestep(state, params, *, dynamic: bool, conduction: bool):
     """Δt = min(Δt_max, min_i Δt_i)."""
     dt_i = particle_timesteps(state, params, dynamic=dynamic, conduction=conduction)
     return jnp.minimum(params.dt_max, jnp.min(dt_i))
+
+
+def of_config(state, params, cfg):
+    """Per-particle Δt_i of Eq. 13 with the criteria ``cfg`` (a Config) enables."""
+    return particle_timesteps(
+        state,
+        params,
+        dynamic=not cfg.fixed_particles,
+        conduction=cfg.use_conduction,
+    )

@@ -54,7 +54,7 @@ def _criterion(sim, carry):
     """The smallest Eq. 13 step min_i Δt_i of the carried state."""
     s = carry.state
     cfg = sim.cfg
-    dt_i = timestep.particle_timesteps(s, cfg.params(), dynamic=True, conduction=cfg.use_conduction)
+    dt_i = timestep.of_config(s, cfg.params(), cfg)
     return float(jnp.min(dt_i))
 
 

@@ -192,3 +192,75 @@ def test_linearised_h_solve_force_error(dim):
     # rho is off by O(g^2) and f (taken at the predicted h) by O(g): the force error is
     # O(|g|) = O(sqrt(g^2)) with an O(1) factor (d ln f / d ln h); measured ~0.1 sqrt(g^2)
     assert err_lin < 2.0 * np.sqrt(g2)
+
+
+#: the cohesion option's λ and dim -> (lattice side, N_ngb): 400 and 1000 particles, λ h < L/2
+LAMBDA = 2.0
+COHESION_SYSTEMS = {2: (20, 20), 3: (10, 40)}
+
+
+@jax.jit
+def _cohesive_energy_and_gradient(x, h, slope, C, mass, eps, eps_coh, box, n_ngb, a, b, k_B):
+    """U(x) = sum m [u_th(rho(x)) on the isentropes C - a rho_bar(x)], rho_bar summed with
+    H = λ h(x) (its own Dehnen-Aly term ``eps_coh``), and -dU/dx; h(x) implicit as above."""
+
+    def energy(xx):
+        hx = h - _residual(h, xx, mass, eps, box, n_ngb) / slope
+        rho = _all_pairs_density(xx, mass, hx, eps, box)
+        rho_bar = _all_pairs_density(xx, mass, LAMBDA * hx, eps_coh, box)
+        return jnp.sum(mass * (k_B * C * rho / (1.0 - b * rho) - a * rho_bar))
+
+    return jax.value_and_grad(energy)(x)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_cohesive_force_is_minus_energy_gradient(dim):
+    """With cohesion_range = λ = 2 (jaxsph.cohesion) the force, the grad-h terms with the
+    thermal pressure plus the long-range and zeta terms, is -dU/dx of the energy built here
+    independently, H = λ h(x) differentiated through the h solve (bias correction on)."""
+    from jaxsph import cohesion
+
+    n_side, n_ngb = COHESION_SYSTEMS[dim]
+    cfg = Config(
+        dim=dim, n_ngb=n_ngb, viscosity=False, conduction=False, bias_correction=True,
+        h_tol=1e-13, cohesion_range=LAMBDA,
+    )  # fmt: skip
+    pos = lattice(n_side, dim, jitter=0.15, seed=1)
+    sim, carry = integrate.setup(cfg, pos, 0.5 / len(pos), T=T_INIT)
+    s, p = carry.state, cfg.params()
+    dens = _solve(cfg, sim, carry, s.pos, s.h)
+    assert float(jnp.max(dens.residual)) < 1e-13
+    C = s.T * (1.0 / dens.rho - cfg.b)
+    eps = float(density.bias_epsilon(cfg.n_ngb))
+    eps_coh = float(density.bias_epsilon(cfg.n_ngb * LAMBDA**dim))
+    args = (s.mass, eps, cfg.box, cfg.n_ngb)
+    h, slope, res = _h_star(dens.h, s.pos, *args)
+    assert float(res) < 1e-14
+    U, grad_u = _cohesive_energy_and_gradient(
+        s.pos, h, slope, C, s.mass, eps, eps_coh, cfg.box, cfg.n_ngb, cfg.a, cfg.b, cfg.k_B
+    )
+    coh = cohesion.cohesive_density(
+        s.pos, s.mass, dens.h, dens.rho, dens.f, carry.nbrs.pairs, cfg.box, p.n_ngb, cfg
+    )
+    # the engine's rho_bar is this test's (U = sum m (k T - a rho_bar) at this point)
+    E = float(jnp.sum(s.mass * (cfg.k_B * s.T - cfg.a * coh.rho)))
+    assert abs(float(U) - E) < 1e-13 * abs(E)
+    T = C * dens.rho / (1.0 - cfg.b * dens.rho)
+    P, c = cohesion.force_eos(dens.rho, T, p)
+    r = forces.all_rates(
+        carry.nbrs.pairs, s.pos, s.vel, s.mass, dens.h, dens.rho, dens.f, T, P, c, cfg.box, p,
+        use_viscosity=False, use_conduction=False, cohesion=(coh.zeta, coh.H),
+    )  # fmt: skip
+    err = _rel_error(s.mass, r.acc, grad_u)
+    err_setup = _rel_error(s.mass, s.acc, grad_u)
+    # without the zeta terms (H's dependence on h(x)) the force is not the gradient
+    r0 = forces.all_rates(
+        carry.nbrs.pairs, s.pos, s.vel, s.mass, dens.h, dens.rho, dens.f, T, P, c, cfg.box, p,
+        use_viscosity=False, use_conduction=False, cohesion=(0.0 * coh.zeta, coh.H),
+    )  # fmt: skip
+    err_no_zeta = _rel_error(s.mass, r0.acc, grad_u)
+    print(f"dim={dim}: cohesive force error {err:.3g} (set-up {err_setup:.3g}, "
+          f"without zeta {err_no_zeta:.3g})")  # fmt: skip
+    assert err < 1e-12
+    assert err_setup < 1e-12
+    assert err_no_zeta > 1e-3

@@ -1,0 +1,190 @@
+"""The cohesion option (``Config.cohesion_range``, jaxsph.cohesion; Nugent & Posch 2000).
+
+The force of the option is -grad of the energy: tests/test_force_gradient.py
+(``test_cohesive_force_is_minus_energy_gradient``). Here: energy conservation of a run, the
+default (λ = 1) compiling no cohesion pass and keeping its pytree, the split reducing to the
+paper's equations at λ = 1, rho_bar on a uniform lattice, float32, ensembles and gradients.
+"""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxsph import cohesion, eos, forces, integrate, sizing
+from jaxsph.config import Config, ConfigError
+from jaxsph.ensemble import Ensemble, ensemble_params
+from jaxsph.scenes.lattice import lattice
+from jaxsph.state import internal_energy_total, kinetic_energy
+
+from ._systems import setup_system
+
+#: a 2D one-phase fluid (T = 1.3 > T_c) of 400 particles, N_ngb = 20: λ h = 0.25 < L / 2
+N_SIDE, N_NGB, T_HOT, DT = 20, 20, 1.3, 5e-4
+
+_SYSTEMS = {}
+
+
+def _system(lam):
+    """(sim, carry) of the jittered, moving one-phase fluid with cohesion_range ``lam``, set up
+    once per module (λ = 1: a smaller copy for the structural checks)."""
+    if lam not in _SYSTEMS:
+        cfg = Config(dim=2, n_ngb=N_NGB, T0=T_HOT, cohesion_range=lam, fixed_dt=True, dt_max=DT)
+        n_side = N_SIDE if lam != 1.0 else 12
+        _SYSTEMS[lam] = setup_system(cfg, n_side, T=T_HOT, vel_amp=0.1, jitter=0.2)
+    return _SYSTEMS[lam]
+
+
+def _energy_error(sim, carry, dt, t_end=0.1, chunk=50):
+    """Max relative error of sum m (v^2/2 + u) over a run to ``t_end`` at fixed ``dt`` (one
+    compiled chunk for every dt), and the relative momentum error at the end."""
+    params = sim.cfg.params()._replace(dt_max=jnp.asarray(dt))
+    carry = carry._replace(state=carry.state._replace(dt=jnp.asarray(dt)))
+    s0 = carry.state
+    E0 = float(kinetic_energy(s0) + internal_energy_total(s0))
+    p0 = np.asarray(jnp.sum(s0.mass[:, None] * s0.vel, axis=0))
+    err, target = 0.0, jnp.asarray(t_end)
+    for _ in range(round(t_end / dt / chunk)):
+        carry = sim.chunk_fn(chunk)(carry, params, target)
+        assert int(carry.status.code) == 0 and not bool(integrate.neighbour_trouble(carry.nbrs))
+        s = carry.state
+        err = max(err, abs(float(kinetic_energy(s) + internal_energy_total(s)) - E0) / abs(E0))
+    assert abs(float(s.time) - t_end) < 1e-12
+    dp = np.abs(np.asarray(jnp.sum(s.mass[:, None] * s.vel, axis=0)) - p0)
+    return err, float(dp.max()) / float(jnp.sum(s.mass * jnp.linalg.norm(s.vel, axis=1)))
+
+
+def test_energy_is_conserved_to_second_order_with_cohesion():
+    """λ = 2, viscosity and conduction on, no thermostat. tests/test_energy.py asks 1e-4 over
+    500 steps and an error ratio 3..5 on halving Δt for λ = 1; measured here: 1.56e-4 at
+    Δt = 5e-4 (200 steps) and 4.08e-5 at 2.5e-4 (400 steps), ratio 3.82 (λ = 1 on the same
+    system: 3.04e-5, 7.84e-6, ratio 3.88)."""
+    sim, carry = _system(2.0)
+    err1, dp1 = _energy_error(sim, carry, DT)
+    err2, dp2 = _energy_error(sim, carry, DT / 2)
+    print(f"cohesion energy error {err1:.3g} (dt 5e-4), {err2:.3g} (2.5e-4), {err1 / err2:.3g}")
+    assert err2 < 1e-4
+    assert 3.0 < err1 / err2 < 5.0  # second order: the continuous equations conserve E
+    assert max(dp1, dp2) < 1e-12  # pairwise antisymmetric, the long-range terms included
+
+
+def test_default_compiles_no_cohesion_pass_and_keeps_its_pytree():
+    """λ = 1 (the default) traces no long-range density pass (the jaxpr names the jitted
+    ``_cohesive_sums`` when λ = 2, so the check cannot pass silently), holds no rho_coh leaf
+    (its checkpoints are unchanged) and keeps the neighbour reach; an explicit 1.0 is the
+    default configuration (the same compiled step)."""
+    jaxprs = {}
+    for lam in (1.0, 2.0):
+        sim, carry = _system(lam)
+        t = jnp.asarray(1.0, carry.state.time.dtype)
+        jaxprs[lam] = str(jax.make_jaxpr(sim.step)(carry, sim.cfg.params(), t))
+    assert "_cohesive_sums" in jaxprs[2.0]
+    assert "_cohesive_sums" not in jaxprs[1.0]
+    (sim1, carry1), (sim2, carry2) = _system(1.0), _system(2.0)
+    assert carry1.state.rho_coh is None and carry2.state.rho_coh is not None
+    assert len(jax.tree_util.tree_leaves(carry1.state)) == 19
+    assert len(jax.tree_util.tree_leaves(carry2.state)) == 20
+    assert sim1.spec.reach == 1.0 and sim2.spec.reach == 2.0
+    assert Config(dim=2) == Config(dim=2, cohesion_range=1.0)
+    assert hash(Config(dim=2)) == hash(Config(dim=2, cohesion_range=1.0))
+
+
+def test_split_at_lambda_one_is_the_papers_model():
+    """The cohesion terms with H = h (λ = 1: rho_bar = rho, zeta = f - 1) and the thermal
+    pressure give the accelerations and du/dt of the paper's P = P_th - a rho^2 (Eqs. 6, 8,
+    11) to rounding, with viscosity and conduction on."""
+    sim, carry = _system(1.0)
+    cfg, s = sim.cfg, carry.state
+    p = cfg.params()
+    coh = cohesion.cohesive_density(
+        s.pos, s.mass, s.h, s.rho, s.f, carry.nbrs.pairs, cfg.box, p.n_ngb, cfg
+    )
+    np.testing.assert_allclose(coh.rho, s.rho, rtol=1e-14)
+    np.testing.assert_allclose(coh.zeta, s.f - 1.0, rtol=1e-12, atol=1e-14)
+    T = s.T * (1.0 + 0.2 * jnp.sin(20.0 * s.pos[:, 0]))  # conduction works too
+    P = eos.pressure(s.rho, T, p.a, p.b, p.k_B)
+    P_th, c = cohesion.force_eos(s.rho, T, p)
+    args = (carry.nbrs.pairs, s.pos, s.vel, s.mass, s.h, s.rho, s.f, T)
+    terms = {"use_viscosity": True, "use_conduction": True}
+    split = forces.all_rates(*args, P_th, c, cfg.box, p, **terms, cohesion=(coh.zeta, coh.H))
+    paper = forces.all_rates(*args, P, c, cfg.box, p, **terms)
+    for x, y in ((split.acc, paper.acc), (split.dudt, paper.dudt)):
+        assert float(jnp.max(jnp.abs(x - y))) < 1e-12 * float(jnp.max(jnp.abs(y)))
+
+
+@pytest.mark.parametrize("dim,n_side,n_ngb", [(2, 30, 20), (3, 10, 40)])
+def test_long_range_density_on_a_lattice(dim, n_side, n_ngb):
+    """On a uniform lattice rho_bar is the SPH density at the neighbour number λ^d N_ngb: its
+    error is far below that of rho (measured 8.5e-5 against 1.0e-2 in 2D at N_ngb = 20; in
+    3D, bias correction on, ~3e-5 against ~1e-2 at 40), so rho_bar = rho to the error of rho
+    (bounded by 2e-2), every particle alike."""
+    cfg = Config(dim=dim, n_ngb=n_ngb, cohesion_range=2.0)
+    pos = jnp.asarray(lattice(n_side, dim))
+    mass = jnp.full(len(pos), 0.5 / len(pos))
+    _, nbrs, dens = sizing.initial_density(cfg, pos, mass, cfg.params())
+    coh = cohesion.cohesive_density(
+        pos, mass, dens.h, dens.rho, dens.f, nbrs.pairs, cfg.box, cfg.params().n_ngb, cfg
+    )
+    err_rho = float(jnp.max(jnp.abs(dens.rho / 0.5 - 1.0)))
+    err_bar = float(jnp.max(jnp.abs(coh.rho / 0.5 - 1.0)))
+    print(f"dim={dim}: |rho/rho0 - 1| = {err_rho:.3g}, |rho_bar/rho0 - 1| = {err_bar:.3g}")
+    assert err_rho < 2e-2 and err_bar < 1e-3 and err_bar < 0.1 * err_rho
+    assert float(jnp.max(jnp.abs(coh.rho / dens.rho - 1.0))) < 2e-2
+    assert float(jnp.std(coh.rho)) < 1e-13
+
+
+def test_start_keeps_T_and_reports_the_split_pressure():
+    """A run set up with T starts at that T (u = k T - a rho_bar); the reported P is
+    rho k T / (1 - b rho) - a rho_bar^2 and c the thermal part's sound speed."""
+    sim, carry = _system(2.0)
+    s, cfg = carry.state, sim.cfg
+    np.testing.assert_allclose(s.T, T_HOT, rtol=1e-13)
+    np.testing.assert_allclose(s.u, cfg.k_B * T_HOT - cfg.a * s.rho_coh, rtol=1e-13)
+    P = eos.thermal_pressure(s.rho, s.T, cfg.b, cfg.k_B) - cfg.a * s.rho_coh**2
+    np.testing.assert_allclose(s.P, P, rtol=1e-13)
+    np.testing.assert_allclose(s.c, np.sqrt(2 * cfg.k_B * s.T) / (1 - cfg.b * s.rho), rtol=1e-13)
+
+
+@pytest.mark.slow
+def test_ensemble_and_gradient_with_cohesion():
+    """λ = 2 as a vmapped ensemble of two α (each member equal to its own run to rounding),
+    and jax.grad of a rollout's kinetic energy with respect to α (against a difference).
+    Slow: ~90 s of compilation on 2 cores with a cold cache (the gradient alone ~50 s, as
+    long as the same gradient at λ = 1, 40 s)."""
+    sim, carry = _system(2.0)
+    alphas = jnp.asarray([1.0, 0.5])
+    ens = Ensemble(sim.cfg, sim.spec, sim.n, 2)
+    both = jax.tree_util.tree_map(lambda x: jnp.stack([x, x]), carry)
+    params = ensemble_params(sim.cfg, 2, alpha=alphas)
+    out = jax.jit(ens.run_steps, static_argnums=2)(both, params, 2)
+
+    def kinetic(alpha):
+        run = sim.run_steps(carry, sim.cfg.params()._replace(alpha=alpha), 2)
+        return kinetic_energy(run.state), run
+
+    (ke, run), g = jax.jit(jax.value_and_grad(kinetic, has_aux=True))(alphas[1])
+    np.testing.assert_allclose(out.state.rho_coh[1], run.state.rho_coh, rtol=1e-10)
+    np.testing.assert_allclose(out.state.vel[1], run.state.vel, rtol=1e-8, atol=1e-12)
+    energy, eps = jax.jit(lambda a: kinetic(a)[0]), 1e-4
+    fd = (energy(alphas[1] + eps) - energy(alphas[1] - eps)) / (2 * eps)
+    print(f"dKE/dalpha {float(g):.6g}, difference {float(fd):.6g}")
+    assert np.isfinite(float(g)) and abs(float(g) - float(fd)) < 1e-5 * abs(float(fd))
+
+
+def test_float32_run_with_cohesion():
+    """λ = 2 in float32: set-up and a few steps, healthy and finite."""
+    cfg = Config(dim=2, n_ngb=N_NGB, cohesion_range=2.0, thermostat=True, T0=1.2, dt_max=1e-3)
+    pos = lattice(16, 2, jitter=0.2, seed=1)
+    sim, carry = integrate.setup(cfg, pos, 0.5 / len(pos), T=1.2, dtype=jnp.float32)
+    sim, carry = integrate.advance(sim, carry, 3e-3)
+    s = carry.state
+    assert s.rho_coh.dtype == jnp.float32 and int(s.step) == 3
+    assert bool(jnp.all(jnp.isfinite(s.acc))) and abs(float(jnp.mean(s.T)) - 1.2) < 1e-5
+
+
+def test_validate_refuses_a_short_range_or_too_long_a_support():
+    with pytest.raises(ConfigError, match="cohesion_range"):
+        Config(cohesion_range=0.5).validate()
+    with pytest.raises(ConfigError, match="cohesion_range"):
+        Config(dim=2, n_ngb=30, cohesion_range=4.0).validate(400)
+    Config(dim=2, n_ngb=30, cohesion_range=2.0).validate(3000)
