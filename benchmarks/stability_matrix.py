@@ -60,7 +60,7 @@ def cases(n: int, big_n=(10_000, 100_000, 1_000_000)) -> list[dict]:
                 "dt_max": dt,
             }
         )
-    for v in (1.0, 3.0, 10.0, 30.0):  # the liquid's sound speed is about 1.6
+    for v in (1.0, 3.0, 10.0, 30.0, 100.0):  # the liquid's sound speed is about 1.6
         out.append(
             {
                 "name": f"colliding slabs v={v:g}",
@@ -77,10 +77,10 @@ def cases(n: int, big_n=(10_000, 100_000, 1_000_000)) -> list[dict]:
             "name": "3D colliding slabs v=3",
             "scene": "collision",
             "dim": 3,
-            "n": 8000,
-            "n_ngb": 60,
+            "n": 3000,
+            "n_ngb": 40,
             "v_impact": 3.0,
-            "t_end": 0.15,
+            "t_end": 0.1,
             "out_every": 0.01,
         }
     )
@@ -89,8 +89,8 @@ def cases(n: int, big_n=(10_000, 100_000, 1_000_000)) -> list[dict]:
             "name": "3D deep quench T0=0.5",
             "scene": "spinodal",
             "dim": 3,
-            "n": 4000,
-            "n_ngb": 60,
+            "n": 2000,
+            "n_ngb": 40,
             "T0": 0.5,
             "dt_max": 1e-3,
             "t_end": 0.5,
