@@ -21,8 +21,14 @@ _SPLIT_REASON = (
     "lever rule (see the row), so volume conservation holds the vapour dense, and both "
     "phases sit at one common pressure above P_sat (mechanical but not Maxwell "
     "equilibrium); in our 2D runs neither a longer run, nor N = 4000 or 8000, nor N_ngb = 48 "
-    "moves the split (`benchmarks/phase_density_convergence.py`), so the 3D `large` scale "
-    "is the test of whether the paper's kernel and resolution reach the binodal"
+    "moves the split (`benchmarks/phase_density_convergence.py`). The `slab` scene shows why "
+    "(`benchmarks/slab_coexistence.py`, 2D N = 3000, T0 = 0.8): a flat interface exchanges "
+    "no mass in the paper's model, so a slab started at the Maxwell densities stays there "
+    "(1.458 / 0.073, P 0.050) and one started in the frozen state stays there too "
+    "(1.462 / 0.114, P 0.071, μ_l - μ_v = -0.22); the model supports a family of "
+    "mechanically balanced states and a run's history picks one. With the cohesion split "
+    "(`cohesion_range = 2`, Nugent & Posch 2000) the frozen slab's vapour relaxes towards "
+    "the binodal (README, Phase coexistence)"
 )
 
 #: Why a quantity can differ at a reduced scale (keyed by a fragment of the row's name).
@@ -42,11 +48,12 @@ MISMATCH_REASONS = (
     ),
     (
         "t_D",
-        "t_D is set by how long the initial density noise takes to grow to ρ_c: the noise "
-        "amplitude and the growth rate of the unstable modes (whose short-wave cut-off comes "
-        "from the kernel smoothing of the attraction) depend on N, N_ngb and the dimension "
-        "(2D, N_ngb = 30 vs 3D, 250), so t_D is not resolution-converged; `large` has the "
-        "paper's glass and kernel",
+        "t_D is set by how long the initial density noise takes to grow to ρ_c: the model "
+        "has no length of its own, the fastest-growing modes sit at the kernel scale h, and "
+        "t_D falls like h^1.5 (2D T0 = 0.8, three glasses each: 1.39 at N = 500, 0.82 at "
+        "1000, 0.50 at 2000; `benchmarks/error_vs_runtime.py`); the paper's glass noise "
+        "(1.1e-3, the default) moves it only from 0.535 to 0.506 at N = 2000, so t_D is a "
+        "property of the resolution; `large` has the paper's glass and kernel",
     ),
     (
         "t_ξ",
