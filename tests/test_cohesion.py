@@ -171,6 +171,7 @@ def test_ensemble_and_gradient_with_cohesion():
     assert np.isfinite(float(g)) and abs(float(g) - float(fd)) < 1e-5 * abs(float(fd))
 
 
+@pytest.mark.slow  # the float64 tests above cover the physics; 11 s
 def test_float32_run_with_cohesion():
     """λ = 2 in float32: set-up and a few steps, healthy and finite."""
     cfg = Config(dim=2, n_ngb=N_NGB, cohesion_range=2.0, thermostat=True, T0=1.2, dt_max=1e-3)

@@ -25,6 +25,7 @@ def test_bad_slab_width_is_one_line():
         jaxsph.build_scene("collision", width=0.6)
 
 
+@pytest.mark.slow  # 30 s; benchmarks/stability_matrix.py runs the collisions
 def test_a_short_collision_conserves_energy_and_momentum():
     sim, carry = jaxsph.setup_scene("collision", n=400, n_ngb=20, v_impact=3.0)
     s0 = carry.state

@@ -46,6 +46,7 @@ def test_batch_over_alpha_and_T0_equals_its_members():
     assert int(out.status.code.max()) == 0
 
 
+@pytest.mark.slow  # 40 s; the single-run redo is tests/test_overflow.py
 def test_batch_over_initial_states_survives_an_overflow():
     """Members on different glasses (static conduction: the cheapest step to compile); a
     deliberately narrow common list overflows, the chunk is redone with a larger spec for all,

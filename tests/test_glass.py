@@ -211,7 +211,7 @@ def _key_args():
 # --- the relaxation stopped at a target noise (the paper's glass, sheet §10) --------------------
 
 
-@pytest.mark.parametrize("target", [1.1e-3, 4e-3])
+@pytest.mark.parametrize("target", [1.1e-3, pytest.param(4e-3, marks=pytest.mark.slow)])
 def test_relaxation_stops_at_the_target_noise(target):
     """The stopped glass's adaptive-h sigma_rho/rho is the target: never above it (the stop is
     the first state at or below it) and at most 1% below (the last step is bisected 6 times,
