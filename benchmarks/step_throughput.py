@@ -1,81 +1,321 @@
-"""Full-physics step throughput on a 3D spinodal box (issue #2 benchmark).
+"""Full-physics step throughput on a spinodal box (issues #2, #10, #12).
 
-    python benchmarks/step_throughput.py [--n-side 27] [--n-ngb 64] [--steps 200] [--dtype float32]
-        [--blocks 3]
+    python benchmarks/step_throughput.py [--n-side 27] [--dim 3] [--n-ngb 64] [--steps 200]
+        [--dtype float32] [--blocks 3] [--breakdown] [--json]
+    python benchmarks/step_throughput.py --scan [--dims 2 3] [--dtypes float32 float64]
+        [--sizes 1000 8000 20000 ...] [--steps 100]
 
-Prints particle-steps/s, pair interactions/s per pass, compile time, neighbour rebuilds per
-100 steps and peak memory (host RSS; device memory stats where the backend reports them).
-Timings are wall clock after warm-up; nothing here is asserted.
+The case (issue #12): a jittered lattice (27^3 = 19,683 particles in 3D), N_ngb 64, T0 = 0.8
+with the thermostat, kappa = 0.01, alpha = 1 (the Config defaults), float32.
+
+One run prints particle-steps/s, pair interactions/s (whole step, and per pass timed alone),
+compile time, neighbour rebuilds per 100 steps, neighbour storage per real pair (padded slots
+of all row blocks / pairs within the support max(h_i, h_j)) and peak memory (host RSS; the
+compiled chunk's XLA buffer sizes; device memory stats where the backend reports them).
+``--breakdown`` adds the profile of :mod:`profile_step` (the step's pieces timed alone).
+``--scan`` runs one fresh process per (dim, dtype, N) point (clean compile times and peak RSS)
+and prints a table. Timings are wall clock after warm-up; nothing here is asserted. The machine
+may be shared: compare ratios measured in one command, not absolute numbers across days.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import math
+import os
 import resource
+import subprocess
+import sys
 import time
 
 import jax
 import jax.numpy as jnp
+import numpy as np
+
+#: default N_ngb per dimension (3D: the issue's case; 2D: the paper's 2D runs use 30-48)
+DEFAULT_NGB = {2: 30.0, 3: 64.0}
+
+
+def build(n_side: int, dim: int, dtype, n_ngb: float, blocks: int = 3, **cfg_changes):
+    """(cfg, sim, carry, params, setup seconds) of the spinodal lattice start."""
+    from jaxsph import integrate
+    from jaxsph.config import Config
+    from jaxsph.scenes.lattice import lattice
+
+    pos = lattice(n_side, dim, jitter=0.1, seed=0)
+    n = len(pos)
+    cfg = Config(
+        dim=dim, n_ngb=n_ngb, T0=0.8, thermostat=True, neighbour_blocks=blocks, **cfg_changes
+    )
+    t0 = time.perf_counter()
+    sim, carry = integrate.setup(cfg, pos, 0.5 / n, T=0.8, dtype=dtype)
+    jax.block_until_ready(carry.state.pos)
+    return cfg, sim, carry, cfg.params(dtype), time.perf_counter() - t0
+
+
+def compile_chunk(sim, carry, params, steps: int):
+    """(compiled chunk of ``steps`` steps, lower s, compile s) through jax's AOT API."""
+    far = jnp.asarray(1e9, carry.state.time.dtype)
+    t0 = time.perf_counter()
+    lowered = sim.chunk_fn(steps).lower(carry, params, far)
+    t1 = time.perf_counter()
+    compiled = lowered.compile()
+    return compiled, t1 - t0, time.perf_counter() - t1
+
+
+def run_chunk(compiled, carry, params):
+    """(carry after the chunk, wall seconds)."""
+    far = jnp.asarray(1e9, carry.state.time.dtype)
+    t0 = time.perf_counter()
+    out = compiled(carry, params, far)
+    jax.block_until_ready(out)
+    return out, time.perf_counter() - t0
+
+
+def pair_statistics(sim, carry) -> dict:
+    """Listed slots, listed pairs and real pairs of the current list, per particle.
+
+    Real pairs: i != j with r_ij < max(h_i, h_j) (what the force pass needs); density pairs:
+    r_ij < h_i (the gather of Eq. 5). Slots per real pair is the issue's storage measure."""
+    s, nbrs, box = carry.state, carry.nbrs, sim.cfg.box
+    idx, mask = (np.asarray(a) for a in nbrs.pairs.padded())
+    pos, h = np.asarray(s.pos, np.float64), np.asarray(s.h, np.float64)
+    n = len(pos)
+    d = pos[:, None, :] - pos[idx]
+    d -= box * np.round(d / box)
+    r = np.sqrt(np.sum(d * d, axis=2))
+    real = mask & (r < np.maximum(h[:, None], h[idx]))
+    dens = mask & (r < h[:, None])
+    slots = sim.spec.slots(n)
+    return {
+        "n": n,
+        "layout": " + ".join(f"{r}x{k}" for r, k in sim.spec.layout(n)),
+        "slots_pp": slots / n,
+        "listed_pp": float(mask.sum()) / n,
+        "real_pp": float(real.sum()) / n,
+        "density_pp": float(dens.sum()) / n,
+        "slots_per_real": slots / max(1.0, float(real.sum())),
+        "listed_per_real": float(mask.sum()) / max(1.0, float(real.sum())),
+    }
+
+
+def peak_memory(compiled=None) -> dict:
+    """Peak host RSS (MiB, whole process), the compiled chunk's buffer sizes (MiB) and the
+    device's peak bytes in use where reported (GPU)."""
+    out = {"rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
+    if compiled is not None:
+        try:
+            m = compiled.memory_analysis()
+            out["xla_temp_mib"] = m.temp_size_in_bytes / 2**20
+            out["xla_args_mib"] = m.argument_size_in_bytes / 2**20
+        except Exception:  # not every backend reports it
+            pass
+    stats = jax.devices()[0].memory_stats() or {}
+    if "peak_bytes_in_use" in stats:
+        out["device_peak_mib"] = stats["peak_bytes_in_use"] / 2**20
+    return out
+
+
+def pass_rates(sim, carry, params, repeat: int = 10) -> dict:
+    """Pair interactions/s of the density summation and of the force pass, each timed alone
+    (best of ``repeat``; :func:`profile_step.time_pieces` does the full breakdown)."""
+    import profile_step
+
+    pieces = profile_step.time_pieces(sim, carry, params, repeat=repeat, which=("density", "force"))
+    st = pair_statistics(sim, carry)
+    n = st["n"]
+    return {
+        "density_ms": 1e3 * pieces["density"].best,
+        "force_ms": 1e3 * pieces["force"].best,
+        "density_pairs_s": st["density_pp"] * n / pieces["density"].best,
+        "force_pairs_s": st["real_pp"] * n / pieces["force"].best,
+    }
+
+
+def measure(args) -> dict:
+    """One (dim, dtype, N) point: the numbers of the single-run output."""
+    dtype = jnp.float32 if args.dtype == "float32" else jnp.float64
+    n_ngb = args.n_ngb or DEFAULT_NGB[args.dim]
+    cfg, sim, carry, params, t_setup = build(args.n_side, args.dim, dtype, n_ngb, args.blocks)
+    compiled, t_lower, t_compile = compile_chunk(sim, carry, params, args.steps)
+    warm, t_first = run_chunk(compiled, carry, params)  # the first steps (list growth, warm-up)
+    out, wall = run_chunk(compiled, warm, params)
+    steps = int(out.state.step) - int(warm.state.step)
+    clean = not (int(out.status.code) or bool(out.nbrs.overflow) or bool(out.nbrs.cutoff_short))
+    st = pair_statistics(sim, out)
+    n = st["n"]
+    step_s = wall / max(steps, 1)
+    passes = (1 if cfg.h_linearised else cfg.h_iters + 1) + 1
+    r = {
+        "dim": args.dim,
+        "dtype": args.dtype,
+        "n_ngb": n_ngb,
+        **st,
+        "device": f"{jax.devices()[0].platform} ({jax.devices()[0].device_kind})",
+        "setup_s": t_setup,
+        "lower_s": t_lower,
+        "compile_s": t_compile,
+        "first_chunk_s": t_first,
+        "steps": steps,
+        "t_span": float(out.state.time) - float(warm.state.time),
+        "step_ms": 1e3 * step_s,
+        "particle_steps_s": n / step_s,
+        "pair_evals_s": st["real_pp"] * n * passes / step_s,
+        "passes": passes,
+        "rebuilds_per_100": 100.0 * (int(out.nbrs.n_rebuilds) - int(warm.nbrs.n_rebuilds)) / steps,
+        "clean": clean,
+    }
+    if not args.no_pass_rates:
+        r.update(pass_rates(sim, out, params))
+    r.update(peak_memory(compiled))
+    if args.breakdown:
+        import profile_step
+
+        r["breakdown"] = profile_step.breakdown(sim, out, params, repeat=args.repeat)
+    return r
+
+
+def print_single(r: dict) -> None:
+    print(f"device            {r['device']}, dtype {r['dtype']}, dim {r['dim']}")
+    print(f"particles         {r['n']}, n_ngb {r['n_ngb']:g}, row blocks {r['layout']}")
+    print(
+        f"pairs/particle    {r['slots_pp']:.1f} slots, {r['listed_pp']:.1f} listed, "
+        f"{r['real_pp']:.1f} within max(h_i, h_j), {r['density_pp']:.1f} within h_i"
+    )
+    print(
+        f"storage           {r['slots_per_real']:.2f} slots per real pair "
+        f"(listed {r['listed_per_real']:.2f}; issue #12 target <= 1.5)"
+    )
+    print(
+        f"setup             {r['setup_s']:.2f} s; lower {r['lower_s']:.2f} s, compile "
+        f"{r['compile_s']:.2f} s; first chunk {r['first_chunk_s']:.2f} s"
+    )
+    print(f"step              {r['step_ms']:.2f} ms ({r['steps']} steps, t span {r['t_span']:.3g})")
+    print(f"particle-steps/s  {r['particle_steps_s']:,.0f}")
+    print(
+        f"pair evals/s      {r['pair_evals_s']:,.0f} "
+        f"(real pairs x {r['passes']} passes / step time)"
+    )
+    if "density_ms" in r:
+        print(
+            f"per pass alone    density {r['density_ms']:.2f} ms = {r['density_pairs_s']:.3g} "
+            f"pairs/s; force {r['force_ms']:.2f} ms = {r['force_pairs_s']:.3g} pairs/s "
+            "(numba ceiling 6.2e8)"
+        )
+    print(f"rebuilds/100      {r['rebuilds_per_100']:.1f}")
+    mem = f"peak host RSS     {r['rss_mib']:.0f} MiB"
+    if "xla_temp_mib" in r:
+        mem += f"; chunk buffers: temp {r['xla_temp_mib']:.1f} MiB"
+        mem += f", args {r['xla_args_mib']:.1f} MiB"
+    print(mem)
+    if "device_peak_mib" in r:
+        print(f"peak device mem   {r['device_peak_mib']:.0f} MiB")
+    if not r["clean"]:
+        print("warning: the timed chunk did not run cleanly (status or neighbour trouble)")
+    if "breakdown" in r:
+        import profile_step
+
+        profile_step.print_breakdown(r["breakdown"])
+
+
+def n_side_for(n: int, dim: int) -> int:
+    return max(2, round(n ** (1.0 / dim)))
+
+
+def scan(args) -> list[dict]:
+    """One subprocess per (dim, dtype, N); prints the table as the points arrive."""
+    head = (
+        "| dim | dtype | N | particle-steps/s | density pairs/s | force pairs/s | "
+        "step pair evals/s | compile s | rebuilds/100 | slots/real pair | peak RSS MiB | "
+        "chunk temp MiB |"
+    )
+    print(head)
+    print("|---" * 12 + "|")
+    rows = []
+    for dim in args.dims:
+        for dtype in args.dtypes:
+            for n in args.sizes:
+                side = n_side_for(n, dim)
+                cmd = [
+                    sys.executable,
+                    os.path.abspath(__file__),
+                    "--json",
+                    f"--dim={dim}",
+                    f"--dtype={dtype}",
+                    f"--n-side={side}",
+                    f"--steps={args.steps}",
+                    f"--blocks={args.blocks}",
+                ]
+                if args.n_ngb:
+                    cmd.append(f"--n-ngb={args.n_ngb}")
+                t0 = time.perf_counter()
+                try:
+                    p = subprocess.run(
+                        cmd, capture_output=True, text=True, timeout=args.point_timeout
+                    )
+                except subprocess.TimeoutExpired:
+                    print(
+                        f"| {dim} | {dtype} | {side**dim} | timed out after "
+                        f"{args.point_timeout} s |"
+                    )
+                    break  # larger N will not fit either
+                lines = [x for x in p.stdout.splitlines() if x.startswith("{")]
+                if p.returncode or not lines:
+                    tail = (p.stderr or p.stdout).strip().splitlines()[-1:] or ["?"]
+                    print(f"| {dim} | {dtype} | {side**dim} | failed: {tail[0][:80]} |")
+                    continue
+                r = json.loads(lines[-1])
+                r["wall_s"] = time.perf_counter() - t0
+                rows.append(r)
+                print(
+                    f"| {dim} | {dtype} | {r['n']} | {r['particle_steps_s']:,.0f} | "
+                    f"{r.get('density_pairs_s', math.nan):.3g} | "
+                    f"{r.get('force_pairs_s', math.nan):.3g} | {r['pair_evals_s']:.3g} | "
+                    f"{r['compile_s']:.1f} | {r['rebuilds_per_100']:.1f} | "
+                    f"{r['slots_per_real']:.2f} | {r['rss_mib']:.0f} | "
+                    f"{r.get('xla_temp_mib', math.nan):.0f} |",
+                    flush=True,
+                )
+                if r["wall_s"] > args.point_budget:
+                    break  # the next N would take longer than the budget
+    return rows
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n-side", type=int, default=27, help="particles per side (27^3 = 19683)")
-    ap.add_argument("--n-ngb", type=float, default=64.0)
+    ap.add_argument("--dim", type=int, choices=[2, 3], default=3)
+    ap.add_argument("--n-ngb", type=float, default=None, help="default: 64 in 3D, 30 in 2D")
     ap.add_argument("--steps", type=int, default=200)
     ap.add_argument("--dtype", choices=["float32", "float64"], default="float32")
     ap.add_argument("--blocks", type=int, default=3, help="Config.neighbour_blocks")
+    ap.add_argument("--breakdown", action="store_true", help="add the profile_step breakdown")
+    ap.add_argument("--repeat", type=int, default=20, help="repetitions per breakdown piece")
+    ap.add_argument("--no-pass-rates", action="store_true", help="skip the per-pass timings")
+    ap.add_argument("--json", action="store_true", help="print one JSON line (for --scan)")
+    ap.add_argument("--scan", action="store_true", help="table over --dims x --dtypes x --sizes")
+    ap.add_argument("--dims", type=int, nargs="+", default=[2, 3])
+    ap.add_argument("--dtypes", nargs="+", default=["float32", "float64"])
+    ap.add_argument(
+        "--sizes", type=int, nargs="+", default=[1000, 4000, 10000, 20000, 50000, 100000]
+    )
+    ap.add_argument("--point-timeout", type=float, default=300.0, help="s per scan point")
+    ap.add_argument(
+        "--point-budget", type=float, default=120.0, help="stop growing N past a point this slow"
+    )
     args = ap.parse_args(argv)
+    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))  # profile_step
+    if args.scan:
+        scan(args)
+        return
     if args.dtype == "float64":
         jax.config.update("jax_enable_x64", True)
-    from jaxsph import integrate
-    from jaxsph.config import Config
-    from jaxsph.scenes.lattice import lattice
-
-    dtype = jnp.float32 if args.dtype == "float32" else jnp.float64
-    pos = lattice(args.n_side, 3, jitter=0.1, seed=0)
-    n = len(pos)
-    cfg = Config(dim=3, n_ngb=args.n_ngb, T0=0.8, thermostat=True, neighbour_blocks=args.blocks)
-    t0 = time.perf_counter()
-    sim, carry = integrate.setup(cfg, pos, 0.5 / n, T=0.8, dtype=dtype)
-    t_setup = time.perf_counter() - t0
-    params = cfg.params(dtype)
-    chunk = sim.chunk_fn(args.steps)
-    far = jnp.asarray(1e9, dtype)
-    t0 = time.perf_counter()
-    warm = chunk(carry, params, far)
-    jax.block_until_ready(warm.state.pos)
-    t_compile = time.perf_counter() - t0
-    rebuilds0 = int(warm.nbrs.n_rebuilds)
-    t0 = time.perf_counter()
-    out = chunk(warm, params, far)
-    jax.block_until_ready(out.state.pos)
-    wall = time.perf_counter() - t0
-    steps = int(out.state.step) - int(warm.state.step)
-    if int(out.status.code) or bool(out.nbrs.overflow) or bool(out.nbrs.cutoff_short):
-        print("warning: the timed chunk did not run cleanly", out.status, out.nbrs.overflow)
-    pairs = sum(float(jnp.sum(b.mask)) for b in out.nbrs.pairs.blocks)
-    # density summations per step (1 when linearised) plus the force pass
-    passes = (1 if cfg.h_linearised else cfg.h_iters + 1) + 1
-    step_s = wall / steps
-    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    dev = jax.devices()[0]
-    mem = dev.memory_stats() or {}
-    print(f"device            {dev.platform} ({dev.device_kind}), dtype {args.dtype}")
-    layout = " + ".join(f"{r}x{k}" for r, k in sim.spec.layout(n))
-    print(f"particles         {n}, n_ngb {args.n_ngb:g}, row blocks {layout}")
-    print(f"listed pairs      {pairs:.0f} ({pairs / n:.1f} per particle)")
-    print(f"list slots        {sim.spec.slots(n) / n:.1f} per particle")
-    print(
-        f"setup             {t_setup:.2f} s; compile + first {args.steps} steps {t_compile:.2f} s"
-    )
-    print(f"step              {step_s * 1e3:.2f} ms ({steps} steps timed)")
-    print(f"particle-steps/s  {n / step_s:,.0f}")
-    print(f"pair evals/s      {pairs * passes / step_s:,.0f} over {passes} passes per step")
-    print(f"rebuilds/100      {100 * (int(out.nbrs.n_rebuilds) - rebuilds0) / steps:.1f}")
-    print(f"peak host RSS     {rss:.0f} MiB")
-    if "peak_bytes_in_use" in mem:
-        print(f"peak device mem   {mem['peak_bytes_in_use'] / 2**20:.0f} MiB")
+    r = measure(args)
+    if args.json:
+        print(json.dumps({k: v for k, v in r.items() if k != "breakdown"}))
+    else:
+        print_single(r)
 
 
 if __name__ == "__main__":
