@@ -6,6 +6,7 @@ coexistence: vapour particles next to the slab reach ~4x more neighbours than li
 
 import numpy as np
 import pytest
+from jax.tree_util import tree_leaves as leaves
 
 from jaxsph import density, forces, integrate, run
 from jaxsph.config import Config
@@ -140,7 +141,9 @@ def test_blocked_passes_equal_one_padded_block(two_phase):
     _close(cond[0], rates[0].dudt_cond)
 
 
-@pytest.mark.parametrize("trouble", ["narrow", "few-wide-rows"])
+@pytest.mark.parametrize(
+    "trouble", ["narrow", pytest.param("few-wide-rows", marks=pytest.mark.slow)]
+)
 def test_too_small_blocks_are_redone_to_the_ample_run(trouble, two_phase):
     sim, carry = two_phase
     (rows, width), *rest = sim.spec.blocks
@@ -156,7 +159,7 @@ def test_too_small_blocks_are_redone_to_the_ample_run(trouble, two_phase):
     assert int(redone.state.step) == int(ample.state.step) > 10
     assert sim_s.spec.slots(sim.n) < 0.6 * sim.n * sim_s.spec.k_max  # re-planned, not padded
     # the redo loses no pair: equal to the ample run up to roundoff (1e-12 on O(1) fields)
-    for a, b in zip(ample.state, redone.state, strict=True):
+    for a, b in zip(leaves(ample.state), leaves(redone.state), strict=True):
         np.testing.assert_allclose(np.asarray(b), np.asarray(a), rtol=0, atol=1e-12)
 
 

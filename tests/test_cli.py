@@ -62,6 +62,7 @@ def test_scenes_prints_one_line_per_scene(capsys):
     assert "one after another" in lines[names.index("quench-sweep")]
 
 
+@pytest.mark.slow  # a subprocess start; test_scenes_prints_one_line_per_scene runs main()
 def test_python_m_jaxsph_scenes():
     done = subprocess.run(
         [sys.executable, "-m", "jaxsph", "scenes"], capture_output=True, text=True, timeout=120

@@ -112,7 +112,9 @@ def test_split_at_lambda_one_is_the_papers_model():
         assert float(jnp.max(jnp.abs(x - y))) < 1e-12 * float(jnp.max(jnp.abs(y)))
 
 
-@pytest.mark.parametrize("dim,n_side,n_ngb", [(2, 30, 20), (3, 10, 40)])
+@pytest.mark.parametrize(
+    "dim,n_side,n_ngb", [(2, 30, 20), pytest.param(3, 10, 40, marks=pytest.mark.slow)]
+)
 def test_long_range_density_on_a_lattice(dim, n_side, n_ngb):
     """On a uniform lattice rho_bar is the SPH density at the neighbour number λ^d N_ngb: its
     error is far below that of rho (measured 8.5e-5 against 1.0e-2 in 2D at N_ngb = 20; in

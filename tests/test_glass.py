@@ -229,6 +229,7 @@ def test_target_below_the_relaxed_floor_gives_the_relaxed_glass(relaxed):
     np.testing.assert_array_equal(g.relax_glass(2, n, k, seed=0, noise_target=1e-9), relaxed[2])
 
 
+@pytest.mark.slow  # 9 s of glass relaxation
 def test_noise_target_is_part_of_the_cache_key(tmp_path):
     plain = g.cache_key(**_key_args())
     assert "noise_target" not in plain  # fully relaxed entries keep their old key and file

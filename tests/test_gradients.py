@@ -138,6 +138,7 @@ def test_forward_reverse_and_central_differences_agree():
     assert jr[0, 0] < 0
 
 
+@pytest.mark.slow  # 12 s; rollout checkpointing is also measured by benchmarks/gradient_memory.py
 def test_checkpointing_changes_neither_the_gradient_nor_the_run():
     _, _, (checkpointed, plain), _, _ = _derivatives()
     np.testing.assert_allclose(checkpointed, plain, rtol=1e-10, atol=0)

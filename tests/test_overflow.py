@@ -1,6 +1,7 @@
 """A run started with too small a neighbour capacity is redone, losing nothing."""
 
 import numpy as np
+from jax.tree_util import tree_leaves as leaves
 
 from jaxsph import integrate
 from jaxsph.config import Config
@@ -17,5 +18,5 @@ def test_small_capacity_run_equals_ample_capacity_run():
     sim_a, ample = integrate.advance(sim, carry, 0.02)
     sim_s, redone = integrate.advance(small, small_carry, 0.02)
     assert sim_s.spec.k_max >= sim.spec.k_max - 4  # it grew
-    for a, b in zip(ample.state, redone.state, strict=True):
+    for a, b in zip(leaves(ample.state), leaves(redone.state), strict=True):
         np.testing.assert_allclose(np.asarray(b), np.asarray(a), rtol=0, atol=1e-12)

@@ -106,6 +106,7 @@ def _script():
     return mod
 
 
+@pytest.mark.slow  # 13 s; benchmarks/reproduce.py --scale tiny runs the same
 def test_tiny_run_is_an_ordinary_run_directory(tmp_path):
     from jaxsph import report, run
 

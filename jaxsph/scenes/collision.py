@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from jaxsph.scenes.lattice import layer, layer_cells
 from jaxsph.scenes.registry import Scene, SceneSetup, register, split
 
 KEYS = {"rho_liquid": "float", "rho_vapour": "float", "width": "float", "v_impact": "float"}
@@ -22,11 +23,7 @@ KEYS = {"rho_liquid": "float", "rho_vapour": "float", "width": "float", "v_impac
 def _layer(x0: float, length: float, rho: float, mass: float, dim: int, box: float, rng):
     """A lattice (jitter 2% of the spacing) of density rho filling x0 <= x < x0 + length."""
     step = (mass / rho) ** (1.0 / dim)
-    nx, ny = max(1, round(length / step)), max(1, round(box / step))
-    axes = [x0 + (np.arange(nx) + 0.5) * (length / nx)]
-    axes += [(np.arange(ny) + 0.5) * (box / ny)] * (dim - 1)
-    grids = np.meshgrid(*axes, indexing="ij")
-    pts = np.stack([g.ravel() for g in grids], axis=1)
+    pts = layer(x0, length, *layer_cells(length, rho, mass, dim, box), dim, box)
     return pts + rng.normal(0.0, 0.02 * step, pts.shape)
 
 

@@ -19,6 +19,21 @@ def lattice(n_side: int, dim: int, box: float = 1.0, jitter: float = 0.0, seed: 
     return np.mod(pos, box)
 
 
+def layer_cells(length: float, rho: float, mass: float, dim: int, box: float = 1.0):
+    """(nx, ny): lattice cells along x and across for density ``rho`` of particles of
+    ``mass`` in a layer ``length`` thick spanning the box (rounded to whole cells)."""
+    step = (mass / rho) ** (1.0 / dim)
+    return max(1, round(length / step)), max(1, round(box / step))
+
+
+def layer(x0: float, length: float, nx: int, ny: int, dim: int, box: float = 1.0):
+    """Cell-centred nx * ny^(d-1) points filling x0 <= x < x0 + length across the box."""
+    axes = [x0 + (np.arange(nx) + 0.5) * (length / nx)]
+    axes += [(np.arange(ny) + 0.5) * (box / ny)] * (dim - 1)
+    grids = np.meshgrid(*axes, indexing="ij")
+    return np.stack([g.ravel() for g in grids], axis=1)
+
+
 def slab(
     n: int,
     dim: int,
@@ -46,11 +61,7 @@ def slab(
         (rho_vapour, 0.5 * (box + width), box - width),
     ):
         step = (mass / rho) ** (1.0 / dim)
-        nx, ny = max(1, round(length / step)), max(1, round(box / step))
-        axes = [x0 + (np.arange(nx) + 0.5) * (length / nx)]
-        axes += [(np.arange(ny) + 0.5) * (box / ny)] * (dim - 1)
-        grids = np.meshgrid(*axes, indexing="ij")
-        pts = np.stack([g.ravel() for g in grids], axis=1)
+        pts = layer(x0, length, *layer_cells(length, rho, mass, dim, box), dim, box)
         parts.append(pts + rng.normal(0.0, jitter * step, pts.shape))
     return np.mod(np.concatenate(parts), box)
 
@@ -91,8 +102,7 @@ def coexisting_slab(
     w0 = box * (rho_mean - rho_vapour) / (rho_liquid - rho_vapour)
     cells = []
     for rho, length in ((rho_liquid, w0), (rho_vapour, box - w0)):
-        step = (m0 / rho) ** (1.0 / dim)
-        cells.append((max(1, round(length / step)), max(1, round(box / step))))
+        cells.append(layer_cells(length, rho, m0, dim, box))
     (nx_l, ny_l), (nx_v, ny_v) = cells
     n_l, n_v = nx_l * ny_l ** (dim - 1), nx_v * ny_v ** (dim - 1)
     mass = box**dim / (n_l / rho_liquid + n_v / rho_vapour)
@@ -103,10 +113,7 @@ def coexisting_slab(
         ((nx_l, ny_l), 0.5 * (box - width), width),
         ((nx_v, ny_v), 0.5 * (box + width), box - width),
     ):
-        axes = [x0 + (np.arange(nx) + 0.5) * (length / nx)]
-        axes += [(np.arange(ny) + 0.5) * (box / ny)] * (dim - 1)
-        grids = np.meshgrid(*axes, indexing="ij")
-        pts = np.stack([g.ravel() for g in grids], axis=1)
+        pts = layer(x0, length, nx, ny, dim, box)
         spacing = (length / nx * (box / ny) ** (dim - 1)) ** (1.0 / dim)
         parts.append(pts + rng.normal(0.0, jitter * spacing, pts.shape))
     pos = np.mod(np.concatenate(parts), box)
