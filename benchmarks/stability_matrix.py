@@ -11,7 +11,8 @@ behaviour live in the test suite).
 
 Cases (issue #10): deep and near-critical quenches, stiff conduction, α, forced Δt, float32
 against float64, colliding liquid slabs towards ρ = 1/b (2D and 3D), a 3D deep quench, and 2D
-particle counts up to 10^6 (a few steps each; ``--big-n`` to change).
+particle counts 10^4 and 10^5 (a few steps each; ``--big-n`` to change: 10^5 peaks at 8.9 GB,
+so 10^6 does not fit a 24 GB machine).
 """
 
 from __future__ import annotations
@@ -30,7 +31,7 @@ import numpy as np
 B = 0.5  # van der Waals b: rho < 1/b
 
 
-def cases(n: int, big_n=(10_000, 100_000, 1_000_000)) -> list[dict]:
+def cases(n: int, big_n=(10_000, 100_000)) -> list[dict]:
     base = {"dim": 2, "n": n, "n_ngb": 20}
     out = []
     for T0 in (0.6, 0.5, 0.4):
@@ -204,7 +205,7 @@ def main(argv=None):
     ap.add_argument("--out", type=Path, default=None)
     ap.add_argument("--n", type=int, default=400)
     ap.add_argument("--only", nargs="*", default=None, help="substrings of case names")
-    ap.add_argument("--big-n", type=int, nargs="*", default=[10_000, 100_000, 1_000_000])
+    ap.add_argument("--big-n", type=int, nargs="*", default=[10_000, 100_000])
     args = ap.parse_args(argv)
     out = args.out or Path(tempfile.mkdtemp(prefix="stability_"))
     out.mkdir(parents=True, exist_ok=True)
