@@ -74,7 +74,15 @@ def test_python_m_jaxsph_scenes():
 # Every scene runs
 
 
-@pytest.mark.parametrize("scene", ["default", "conduction", "conduction-dynamic", "nucleation"])
+@pytest.mark.parametrize(
+    "scene",
+    [
+        "default",
+        "conduction",
+        pytest.param("conduction-dynamic", marks=pytest.mark.slow),
+        pytest.param("nucleation", marks=pytest.mark.slow),
+    ],
+)
 def test_scene_runs_from_the_command_line(scene, tmp_path):
     out = tmp_path / scene
     assert main(["run", scene, *sets(), "--out", str(out), "--quiet"]) == 0

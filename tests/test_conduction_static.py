@@ -32,7 +32,7 @@ def _static_run(thermostat, t_end=1.0, kappa=0.01, dt_max=5e-3):
     return s0, carry.state
 
 
-@pytest.mark.parametrize("thermostat", [False, True])
+@pytest.mark.parametrize("thermostat", [False, pytest.param(True, marks=pytest.mark.slow)])
 def test_profile_matches_periodic_erf_solution(thermostat):
     s0, s = _static_run(thermostat)
     assert abs(float(s.time) - 1.0) < 1e-12

@@ -10,6 +10,7 @@ from jaxsph import fitting
 N_STEPS = 196  # a perfect square: rollout's sqrt(n) chunks then have no ragged tail to compile
 
 
+@pytest.mark.slow  # 18 s; CI runs the same fit in notebooks/04_fitting.ipynb
 def test_kappa_recovered_from_a_static_conduction_profile():
     # the conduction scene, small: 400 particles on a glass, T 0.8 | 1.0, particles fixed
     sim, carry = jaxsph.setup_scene(

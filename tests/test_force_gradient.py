@@ -132,7 +132,7 @@ def _solve(cfg, sim, carry, pos, h0, linearised=False):
     )  # fmt: skip
 
 
-@pytest.mark.parametrize("dim", [1, 2, 3])
+@pytest.mark.parametrize("dim", [pytest.param(1, marks=pytest.mark.slow), 2, 3])
 def test_pressure_force_is_minus_energy_gradient(dim):
     cfg_on, sim, carry = _system(dim)
     s = carry.state
