@@ -3,11 +3,11 @@
     python benchmarks/error_vs_runtime.py [--out DIR] [--quick] [--only conduction|spinodal]
 
 Conduction (physics sheet §8, static, κ = 0.01, to t = 1): 2D N = 1024 ... 16384 (N_ngb 40)
-and 3D N = 2000, 8000 (N_ngb 60) at Δt_max = 1e-4 (the paper's), 1e-3, 1e-2 and 1 (the Eq. 13
-criteria alone decide), float64 and float32. Error: mean |T - T_exact| over 50 bins.
-Spinodal (2D, T0 = 0.8, N_ngb 30, float64, to t = 1.5, seeds 0-2 batched): t_D, ξ_l(t = 1)
-and the late phase densities against the finest run (N = 2000), as ensemble means with their
-standard errors.
+and 3D N = 2000, 8000 (N_ngb 60) at Δt_max = 1e-3, 1e-2 and 1 (the Eq. 13 criteria alone
+decide; 1e-4, the paper's, at N = 1024), float64 and float32. Error: mean |T - T_exact| over
+50 bins. Spinodal (2D, T0 = 0.8, N_ngb 30, float64, to t = 1.2, seeds 0-2 batched): t_D,
+ξ_l(t = 1) and the late phase densities against the finest run (N = 2000), as ensemble means
+with their standard errors.
 
 Writes ``error_vs_runtime.json``, ``error_vs_runtime.md`` and ``pareto.png`` into DIR; prints
 the tables, the Pareto fronts and the measured orders. Nothing is asserted (a report).
@@ -41,8 +41,8 @@ def conduction_grid(quick: bool) -> list[dict]:
             for dt in (2e-4, 1e-3, 1.0)
         ]
     grid = []
-    for n in (1024, 4096, 16384):
-        dts = (1e-4, 1e-3, 1e-2, 1.0) if n < 16384 else (1e-3, 1e-2, 1.0)
+    for n in (1024, 4096, 16384):  # the paper's 1e-4 only at the smallest N (200 s at 4096)
+        dts = (1e-4, 1e-3, 1e-2, 1.0) if n == 1024 else (1e-3, 1e-2, 1.0)
         grid += [dict(dim=2, n=n, n_ngb=40, dt_max=dt, dtype="float64") for dt in dts]
     grid += [dict(dim=2, n=4096, n_ngb=40, dt_max=dt, dtype="float32") for dt in (1e-3, 1.0)]
     for n in (2000, 8000):
@@ -55,9 +55,9 @@ def spinodal_grid(quick: bool) -> list[dict]:
     if quick:
         return [dict(n=300, dt_max=2e-3), dict(n=600, dt_max=2e-3)]
     return [
-        dict(n=500, dt_max=2e-3),
+        dict(n=700, dt_max=2e-3),
+        dict(n=700, dt_max=5e-4),
         dict(n=1000, dt_max=2e-3),
-        dict(n=1000, dt_max=5e-4),
         dict(n=2000, dt_max=1e-3),
     ]
 
@@ -70,8 +70,10 @@ def _conduction_orders(rows) -> dict:
         r64 = [r for r in rows if r["dim"] == dim and r["dtype"] == "float64"]
         if not r64:
             continue
-        dts = sorted({r["dt_max"] for r in r64})
-        finest = [r for r in r64 if r["dt_max"] == dts[0]]
+        # the finest dt_max that every N has (1e-3: its dt part is < 1e-3 of the error)
+        per_n = [{r["dt_max"] for r in r64 if r["n"] == n} for n in {r["n"] for r in r64}]
+        finest_dt = min(set.intersection(*per_n))
+        finest = [r for r in r64 if r["dt_max"] == finest_dt]
         spacing = [r["n"] ** (-1.0 / dim) for r in finest]
         out[f"{dim}D order in particle spacing N^(-1/d)"] = accuracy.convergence_order(
             spacing, [r["error_mae"] for r in finest]
@@ -191,7 +193,7 @@ def main(argv=None):
             print(f"conduction {c}: {r['wall_s']:.1f} s, MAE {r['error_mae']:.3e}", flush=True)
     if args.only in (None, "spinodal"):
         for c in spinodal_grid(args.quick):
-            r = accuracy.spinodal_case(n_ngb=30, t_end=1.5, t_xi=1.0, **c)
+            r = accuracy.spinodal_case(n_ngb=30, t_end=1.2, t_xi=1.0, **c)
             spin.append(r)
             print(f"spinodal {c}: {r['wall_s']:.0f} s, t_D {r['t_D']}", flush=True)
         _spinodal_errors(spin)

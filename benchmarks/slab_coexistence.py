@@ -16,6 +16,7 @@ from the interfaces (:func:`jaxsph.scenes.slab.series_row`, i.e.
 :func:`jaxsph.analysis.phases.bulk_phases`) are measured, with the number of particles whose
 phase label (rho_i > rho_c) differs from their label at t = 0. Prints a markdown table per start
 (selected times and the equilibrium, the mean and spread over the last quarter of the run) and
+fits rho_vap(t) = rho_inf + A exp(-t / tau) (:func:`relaxation`), and
 writes OUT/slab_coexistence.json (every output) and, with ``--figure``, OUT/slab_coexistence.png.
 ``--table-only`` re-analyses the run directories already in OUT.
 """
@@ -92,6 +93,31 @@ def equilibrium(series: dict[str, list], frac: float = 0.25) -> dict[str, tuple[
         v = v[np.isfinite(v)]
         out[key] = (float(np.mean(v)), float(np.std(v))) if v.size else (math.nan, math.nan)
     return out
+
+
+def relaxation(series: dict[str, list], key: str = "bulk_rho_vap", t_min: float = 0.2) -> dict:
+    """Fit rho(t) = rho_inf + A exp(-t / tau) to one bulk column over t >= ``t_min`` (the
+    first outputs carry the start's transient); NaNs where the fit fails or nothing moves."""
+    from scipy.optimize import curve_fit
+
+    t = np.asarray(series["time"], np.float64)
+    y = np.asarray(series[key], np.float64)
+    keep = (t >= t_min) & np.isfinite(y)
+    t, y = t[keep], y[keep]
+    nan = {"rho_inf": math.nan, "amplitude": math.nan, "tau": math.nan}
+    if t.size < 5 or np.ptp(y) < 1e-4 * abs(np.mean(y)):
+        return nan
+    try:
+        (c, a, tau), _ = curve_fit(
+            lambda x, c, a, tau: c + a * np.exp(-(x - t[0]) / tau),
+            t,
+            y,
+            p0=(y[-1], y[0] - y[-1], 0.5 * (t[-1] - t[0])),
+            maxfev=20000,
+        )
+    except (RuntimeError, ValueError):
+        return nan
+    return {"rho_inf": float(c), "amplitude": float(a), "tau": float(abs(tau))}
 
 
 def _f(x, digits=4):
@@ -230,6 +256,7 @@ def main(argv=None) -> int:
             "wall_s": wall,
             "series": series,
             "equilibrium": equilibrium(series),
+            "vapour_relaxation": relaxation(series),
             "parameters": {k: v for k, v in params.items() if not isinstance(v, tuple)},
         }
     t_end = min(r["series"]["time"][-1] for r in results.values())
@@ -244,7 +271,12 @@ def main(argv=None) -> int:
     )
     for name, res in results.items():
         print("\n".join(table(name, res["start"], res["series"], res["equilibrium"], ref, times)))
-        print(f"\nwall time {res['wall_s']:.0f} s\n")
+        fit = res["vapour_relaxation"]
+        print(
+            f"\nvapour relaxation fit rho_vap = rho_inf + A exp(-t/tau), t >= 0.2: rho_inf = "
+            f"{_f(fit['rho_inf'])} ({_f(fit['rho_inf'] / rho_v - 1.0, 3)} from the binodal), "
+            f"tau = {_f(fit['tau'], 2)}; wall time {res['wall_s']:.0f} s\n"
+        )
     args.out.mkdir(parents=True, exist_ok=True)
     out = {"reference": {"rho_vap": rho_v, "rho_liq": rho_l, "P_sat": P_sat, "T0": args.T0}}
     out.update(sets=sets, runs=results)

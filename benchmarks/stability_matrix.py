@@ -1,13 +1,14 @@
 """Stability matrix: stiff and extreme cases run as a user would, each ending in a row.
 
-    python benchmarks/stability_matrix.py [--out DIR] [--n 400] [--only NAME ...]
+    python benchmarks/stability_matrix.py [--out DIR] [--n 400] [--only NAME ...] [--jobs 2]
 
 Every case is ``jaxsph run SCENE --set ...`` in its own process (2D, small N), so a stop shows
 the exact one-line message and exit code a user gets. A row says what happened (completed /
 stopped / crashed), the figure that shows it (energy drift, conservation of Σ m u, the profile
 error, the largest density, the first bad step) and the message. Writes ``stability.md`` and
 ``stability.json`` into DIR. Nothing is asserted: this is a report (the fast checks of the same
-behaviour live in the test suite).
+behaviour live in the test suite). ``--jobs`` cases run at once (default 2, one per core of a
+2-core machine; the rows' wall times then include that sharing).
 
 Cases (issue #10): deep and near-critical quenches, stiff conduction, α, forced Δt, float32
 against float64, colliding liquid slabs towards ρ = 1/b (2D and 3D), a 3D deep quench, and 2D
@@ -24,6 +25,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -206,16 +208,28 @@ def main(argv=None):
     ap.add_argument("--n", type=int, default=400)
     ap.add_argument("--only", nargs="*", default=None, help="substrings of case names")
     ap.add_argument("--big-n", type=int, nargs="*", default=[10_000, 100_000])
+    ap.add_argument("--jobs", type=int, default=2, help="cases run at once")
     args = ap.parse_args(argv)
     out = args.out or Path(tempfile.mkdtemp(prefix="stability_"))
     out.mkdir(parents=True, exist_ok=True)
-    rows = []
-    for i, case in enumerate(cases(args.n, tuple(args.big_n))):
-        if args.only and not any(s in case["name"] for s in args.only):
-            continue
+    todo = [
+        (i, case)
+        for i, case in enumerate(cases(args.n, tuple(args.big_n)))
+        if not args.only or any(s in case["name"] for s in args.only)
+    ]
+    # the largest cases first, so that the small ones fill the other core meanwhile
+    todo.sort(key=lambda ic: -ic[1].get("n", 0) * (8 if ic[1].get("dim") == 3 else 1))
+    started = time.perf_counter()
+
+    def one(item):
+        i, case = item
         row = run_case(case, out / f"case_{i:02d}")
-        rows.append(row)
         print(f"{row['name']:>32}: {row['outcome']} ({row['wall_s']:.0f} s) {row['message']}")
+        return i, row
+
+    with ThreadPoolExecutor(max_workers=max(1, args.jobs)) as pool:
+        rows = [row for _, row in sorted(pool.map(one, todo), key=lambda ir: ir[0])]
+    print(f"matrix wall time {time.perf_counter() - started:.0f} s ({args.jobs} at once)")
     (out / "stability.json").write_text(json.dumps(rows, indent=2))
     (out / "stability.md").write_text(_md(rows))
     print(_md(rows))
