@@ -12,8 +12,9 @@ behaviour live in the test suite). ``--jobs`` cases run at once (default 2, one 
 
 Cases (issue #10): deep and near-critical quenches, stiff conduction, α, forced Δt, float32
 against float64, colliding liquid slabs towards ρ = 1/b (2D and 3D), a 3D deep quench, and 2D
-particle counts 10^4 and 10^5 (a few steps each; ``--big-n`` to change: 10^5 peaks at 8.9 GB,
-so 10^6 does not fit a 24 GB machine).
+particle counts 10^4, 10^5 and 10^6 (a few steps each; ``--big-n`` to change: 10^5 peaks at
+8.9 GB; 10^6 would need about 70 GB and the memory guard, :mod:`jaxsph.memory`, refuses it in
+one line on a 24 GB machine).
 """
 
 from __future__ import annotations
@@ -33,7 +34,7 @@ import numpy as np
 B = 0.5  # van der Waals b: rho < 1/b
 
 
-def cases(n: int, big_n=(10_000, 100_000)) -> list[dict]:
+def cases(n: int, big_n=(10_000, 100_000, 1_000_000)) -> list[dict]:
     base = {"dim": 2, "n": n, "n_ngb": 20}
     out = []
     for T0 in (0.6, 0.5, 0.4):
@@ -207,7 +208,7 @@ def main(argv=None):
     ap.add_argument("--out", type=Path, default=None)
     ap.add_argument("--n", type=int, default=400)
     ap.add_argument("--only", nargs="*", default=None, help="substrings of case names")
-    ap.add_argument("--big-n", type=int, nargs="*", default=[10_000, 100_000])
+    ap.add_argument("--big-n", type=int, nargs="*", default=[10_000, 100_000, 1_000_000])
     ap.add_argument("--jobs", type=int, default=2, help="cases run at once")
     args = ap.parse_args(argv)
     out = args.out or Path(tempfile.mkdtemp(prefix="stability_"))

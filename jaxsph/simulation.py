@@ -15,6 +15,7 @@ import jax.numpy as jnp
 
 from . import eos, errors
 from .config import Config, ConfigError, Params
+from .memory import guard_search
 from .neighbours import NeighbourBuilder, Neighbours, NeighbourSpec
 from .scan import make_chunk
 from .sizing import grown_spec, initial_density, support_estimate, widened_spec
@@ -69,6 +70,8 @@ class Simulation:
         return Simulation(self.cfg, widened_spec(self.spec, nbrs, self.n), self.n)
 
     def fresh_neighbours(self, state: State) -> Neighbours:
+        """A new jax-md allocation at ``state`` (refused if it cannot fit in memory)."""
+        guard_search(self.cfg, state.pos, self.spec)
         return self.builder.allocate(state.pos, state.h)
 
 
