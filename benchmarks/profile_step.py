@@ -156,13 +156,10 @@ def piece_fns(sim, carry, params, which=None) -> dict:
 
     add("kick_drift", kick_drift, s, s.dt)
 
-    def check(n, p, h):  # the decision only (the cond's pass-through is in "remainder")
-        dd = nb.minimum_image(p - n.ref_pos, spec.box)
-        moved = jnp.max(jnp.sum(dd * dd, axis=1)) > (0.5 * spec.skin) ** 2
-        return moved | jnp.any(h > n.h_ref * (1.0 + 0.5 * spec.margin))
-
-    add("nbr_check", check, nbrs, x["pos"], x["h_guess"])
+    # the decision only (the cond's pass-through is in "remainder")
+    add("nbr_check", builder.due, nbrs, x["pos"], x["h_guess"])
     add("rebuild", builder.rebuild, nbrs, x["pos"], x["dens"].h)
+    add("recompact", builder.recompact, nbrs, x["pos"], x["dens"].h)
 
     def jaxmd_update(p, big):
         with nb.quiet_jaxmd():
@@ -271,15 +268,16 @@ def breakdown(sim, carry, params, *, repeat=20, compiled=None, steps=10, chunk_s
     out = compiled(carry, params, far)
     k = int(out.state.step) - int(carry.state.step)
     rate = (int(out.nbrs.n_rebuilds) - int(carry.nbrs.n_rebuilds)) / k
+    c_rate = (int(out.nbrs.n_compactions) - int(carry.nbrs.n_compactions)) / k
     p = time_pieces(
         sim, carry, params, repeat=repeat, extra={"chunk": lambda: compiled(carry, params, far)}
     )
     host = host_between_chunks(compiled, carry, params, repeat=repeat)
     stats = st.pair_statistics(sim, carry)
-    return rows_of(p, host, stats, k, rate, chunk_steps)
+    return rows_of(p, host, stats, k, rate, chunk_steps, c_rate)
 
 
-def rows_of(p, host, stats, k, rate, chunk_steps):
+def rows_of(p, host, stats, k, rate, chunk_steps, c_rate=0.0):
     """The breakdown table from the piece timings (see :func:`breakdown`)."""
     n = stats["n"]
     real, dens_pairs, slots = stats["real_pp"] * n, stats["density_pp"] * n, stats["slots_pp"] * n
@@ -304,6 +302,8 @@ def rows_of(p, host, stats, k, rate, chunk_steps):
         (f"rebuild x {rate:.3f}/step", b("rebuild") * rate,
          f"one rebuild {1e3 * b('rebuild'):.1f} ms (jax-md {1e3 * b('rebuild_jaxmd'):.1f}, "
          f"compact {1e3 * b('rebuild_compact'):.1f})"),
+        (f"re-compaction x {c_rate:.3f}/step", b("recompact") * c_rate,
+         f"one re-compaction {1e3 * b('recompact'):.1f} ms (from the standing jax-md list)"),
         ("kick/drift", b("kick_drift"), ""),
         ("EOS + predicted T", b("eos"), ""),
         ("finish (thermostat, EOS, dt, checks)", b("finish"), ""),

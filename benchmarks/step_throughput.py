@@ -1,7 +1,8 @@
 """Full-physics step throughput on a spinodal box (issues #2, #10, #12).
 
     python benchmarks/step_throughput.py [--n-side 27] [--dim 3] [--n-ngb 64] [--steps 200]
-        [--dtype float32] [--blocks 3] [--breakdown] [--json]
+        [--dtype float32] [--blocks 3] [--compact-skin 0.03|none] [--skin 0.1]
+        [--multiplier 1.15] [--breakdown] [--json]
     python benchmarks/step_throughput.py --scan [--dims 2 3] [--dtypes float32 float64]
         [--sizes 1000 8000 20000 ...] [--steps 100]
 
@@ -9,8 +10,9 @@ The case (issue #12): a jittered lattice (27^3 = 19,683 particles in 3D), N_ngb 
 with the thermostat, kappa = 0.01, alpha = 1 (the Config defaults), float32.
 
 One run prints particle-steps/s, pair interactions/s (whole step, and per pass timed alone),
-compile time, neighbour rebuilds per 100 steps, neighbour storage per real pair (padded slots
-of all row blocks / pairs within the support max(h_i, h_j)) and peak memory (host RSS; the
+compile time, jax-md rebuilds and re-compactions of the row-block list from the standing jax-md
+list per 100 steps, neighbour storage per real pair (padded slots of all row blocks / pairs
+within the support max(h_i, h_j)) and peak memory (host RSS; the
 compiled chunk's XLA buffer sizes; device memory stats where the backend reports them).
 ``--breakdown`` adds the profile of :mod:`profile_step` (the step's pieces timed alone).
 ``--scan`` runs one fresh process per (dim, dtype, N) point (clean compile times and peak RSS)
@@ -133,11 +135,25 @@ def pass_rates(sim, carry, params, repeat: int = 10) -> dict:
     }
 
 
+def list_options(args) -> dict:
+    """Config changes of the neighbour-list options given on the command line."""
+    out = {}
+    if args.compact_skin is not None:
+        out["compact_skin"] = None if args.compact_skin == "none" else float(args.compact_skin)
+    if args.skin is not None:
+        out["skin"] = args.skin
+    if args.multiplier is not None:
+        out["capacity_multiplier"] = args.multiplier
+    return out
+
+
 def measure(args) -> dict:
     """One (dim, dtype, N) point: the numbers of the single-run output."""
     dtype = jnp.float32 if args.dtype == "float32" else jnp.float64
     n_ngb = args.n_ngb or DEFAULT_NGB[args.dim]
-    cfg, sim, carry, params, t_setup = build(args.n_side, args.dim, dtype, n_ngb, args.blocks)
+    cfg, sim, carry, params, t_setup = build(
+        args.n_side, args.dim, dtype, n_ngb, args.blocks, **list_options(args)
+    )
     compiled, t_lower, t_compile = compile_chunk(sim, carry, params, args.steps)
     warm, t_first = run_chunk(compiled, carry, params)  # the first steps (list growth, warm-up)
     out, wall = run_chunk(compiled, warm, params)
@@ -164,6 +180,10 @@ def measure(args) -> dict:
         "pair_evals_s": st["real_pp"] * n * passes / step_s,
         "passes": passes,
         "rebuilds_per_100": 100.0 * (int(out.nbrs.n_rebuilds) - int(warm.nbrs.n_rebuilds)) / steps,
+        "compactions_per_100": 100.0
+        * (int(out.nbrs.n_compactions) - int(warm.nbrs.n_compactions))
+        / steps,
+        "compact_skin": cfg.compact_skin,
         "clean": clean,
     }
     if not args.no_pass_rates:
@@ -203,7 +223,10 @@ def print_single(r: dict) -> None:
             f"pairs/s; force {r['force_ms']:.2f} ms = {r['force_pairs_s']:.3g} pairs/s "
             "(numba ceiling 6.2e8)"
         )
-    print(f"rebuilds/100      {r['rebuilds_per_100']:.1f}")
+    print(
+        f"rebuilds/100      {r['rebuilds_per_100']:.1f} jax-md rebuilds, "
+        f"{r['compactions_per_100']:.1f} re-compactions (compact skin {r['compact_skin']})"
+    )
     mem = f"peak host RSS     {r['rss_mib']:.0f} MiB"
     if "xla_temp_mib" in r:
         mem += f"; chunk buffers: temp {r['xla_temp_mib']:.1f} MiB"
@@ -227,11 +250,11 @@ def scan(args) -> list[dict]:
     """One subprocess per (dim, dtype, N); prints the table as the points arrive."""
     head = (
         "| dim | dtype | N | particle-steps/s | density pairs/s | force pairs/s | "
-        "step pair evals/s | compile s | rebuilds/100 | slots/real pair | peak RSS MiB | "
-        "chunk temp MiB |"
+        "step pair evals/s | compile s | rebuilds/100 | re-compactions/100 | slots/real pair | "
+        "peak RSS MiB | chunk temp MiB |"
     )
     print(head)
-    print("|---" * 12 + "|")
+    print("|---" * 13 + "|")
     rows = []
     for dim in args.dims:
         for dtype in args.dtypes:
@@ -249,6 +272,9 @@ def scan(args) -> list[dict]:
                 ]
                 if args.n_ngb:
                     cmd.append(f"--n-ngb={args.n_ngb}")
+                for flag in ("compact_skin", "skin", "multiplier"):
+                    if getattr(args, flag) is not None:
+                        cmd.append(f"--{flag.replace('_', '-')}={getattr(args, flag)}")
                 t0 = time.perf_counter()
                 try:
                     p = subprocess.run(
@@ -273,6 +299,7 @@ def scan(args) -> list[dict]:
                     f"{r.get('density_pairs_s', math.nan):.3g} | "
                     f"{r.get('force_pairs_s', math.nan):.3g} | {r['pair_evals_s']:.3g} | "
                     f"{r['compile_s']:.1f} | {r['rebuilds_per_100']:.1f} | "
+                    f"{r['compactions_per_100']:.1f} | "
                     f"{r['slots_per_real']:.2f} | {r['rss_mib']:.0f} | "
                     f"{r.get('xla_temp_mib', math.nan):.0f} |",
                     flush=True,
@@ -290,6 +317,13 @@ def main(argv=None):
     ap.add_argument("--steps", type=int, default=200)
     ap.add_argument("--dtype", choices=["float32", "float64"], default="float32")
     ap.add_argument("--blocks", type=int, default=3, help="Config.neighbour_blocks")
+    ap.add_argument(
+        "--compact-skin",
+        default=None,
+        help="Config.compact_skin (a number or none; default: Config's)",
+    )
+    ap.add_argument("--skin", type=float, default=None, help="Config.skin (jax-md list)")
+    ap.add_argument("--multiplier", type=float, default=None, help="Config.capacity_multiplier")
     ap.add_argument("--breakdown", action="store_true", help="add the profile_step breakdown")
     ap.add_argument("--repeat", type=int, default=20, help="repetitions per breakdown piece")
     ap.add_argument("--no-pass-rates", action="store_true", help="skip the per-pass timings")

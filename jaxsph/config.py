@@ -80,12 +80,21 @@ class Config:
       1e-6 relative) get ``h_extra_iters`` (20) more.
     - ``h_init_iters`` (60): iterations of the first solve from the nominal h.
     - ``h_margin`` (0.04): relative growth of h allowed between neighbour rebuilds.
-    - ``skin`` (0.1): neighbour-list skin as a fraction of the mean smoothing length.
+    - ``skin`` (0.1): skin of the jax-md neighbour list as a fraction of the mean smoothing
+      length (rebuilt, ~50 steps' work, when particles travelled too far for it).
+    - ``compact_skin`` (0.03): skin of the compact row-block list that the passes use, as a
+      fraction of the converged mean h, in (0, ``skin``]; it is re-compacted from the standing
+      jax-md list (one gather) whenever two particles may have closed this gap. None: one
+      level, the compact list keeps the jax-md skin and every refresh is a jax-md rebuild.
+      See :mod:`jaxsph.neighbours`.
     - ``capacity_multiplier`` (1.15): neighbour capacity over the measured maximum.
     - ``neighbour_blocks`` (3): at most this many row blocks of different widths in the
       neighbour list, particles sorted by neighbour count (a liquid and its vapour differ by a
       factor of up to 30); 1 pads every row to the largest count. See
       :mod:`jaxsph.neighbours` for the planning rule.
+    - ``memory_limit_gb`` (None: the machine's available memory): a run whose jax-md neighbour
+      search is estimated to need more is refused with a one-line error before it allocates
+      (:mod:`jaxsph.memory`).
     """
 
     dim: int = 3
@@ -119,8 +128,10 @@ class Config:
     h_tol: float = 1e-6
     h_margin: float = 0.04
     skin: float = 0.1
+    compact_skin: float | None = 0.03
     capacity_multiplier: float = 1.15
     neighbour_blocks: int = 3
+    memory_limit_gb: float | None = None
 
     def replace(self, **changes) -> Config:
         """A copy with ``changes`` applied (the dataclass is frozen)."""
@@ -181,10 +192,18 @@ class Config:
         for k in ("eta_acc", "eta_courant", "eta_u", "eta_cond", "h_tol", "h_margin", "skin"):
             _check(getattr(self, k) > 0, k, getattr(self, k), "> 0")
         _check(
+            self.compact_skin is None or 0 < self.compact_skin <= self.skin,
+            "compact_skin",
+            self.compact_skin,
+            f"None or in (0, skin = {self.skin}]",
+        )
+        _check(
             self.capacity_multiplier >= 1, "capacity_multiplier", self.capacity_multiplier, ">= 1"
         )
         for k in ("h_iters", "h_extra_iters", "h_init_iters", "neighbour_blocks"):
             _check(getattr(self, k) >= 1, k, getattr(self, k), ">= 1 (an integer)")
+        limit = self.memory_limit_gb
+        _check(limit is None or limit > 0, "memory_limit_gb", limit, "None or > 0 (GB)")
         return self
 
 

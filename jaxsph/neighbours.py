@@ -1,20 +1,36 @@
 """Neighbour pairs for variable smoothing lengths, built on jax-md cell lists.
 
-A jax-md dense list with a global cutoff ``r_list`` (>= max h (1 + margin)) is compacted at
-every rebuild into a short list holding only the pairs that can interact,
-r < max(h_i, h_j)(1 + margin) + skin (times ``reach`` = λ on the h part with the cohesion
-option, whose pass needs support λ h). Guarantees, checked at run time:
+**Two levels.** A jax-md dense list ("big") holds every pair with r < R = r_list + skin at the
+positions x0 of its build (global cutoff ``r_list`` >= max h (1 + margin), jax-md's skin
+``skin``). It is compacted into a short list of row blocks holding only the pairs that can
+interact, r < max(h_i, h_j)(1 + margin) + s_c (times ``reach`` = λ on the h part with the
+cohesion option, whose pass needs support λ h), with the compact skin s_c = ``compact_skin``
+(<= ``skin``). The jax-md build is the expensive part (~50 steps); a compaction is one gather
+over the big list. Each step takes one of three outcomes (:meth:`NeighbourBuilder.update`),
+with d_1 >= d_2 the two largest displacements of any particles (minimum image):
 
-- a rebuild happens when any particle moved more than skin/2 since the last one, or when any
-  h grew by more than margin/2; the h solve caps h at h_ref (1 + margin) and flags a hit;
-- overflow of either list, a cutoff that became too short, and an h cap hit are flagged in
-  :class:`Neighbours` so the driver redoes the chunk with larger sizes: no pair within
-  max(h_i, h_j) is ever dropped silently.
+- *keep*: d_1 + d_2 <= s_c since the last compaction (positions x1, smoothing lengths h_ref)
+  and no h grew by more than margin/2. A pair missing from the compact list had
+  r(x1) >= max h_ref (1 + margin) + s_c, so now r > max h_ref (1 + margin) >= max(h_i, h_j)
+  (the h solve caps h at h_ref (1 + margin) and flags a hit): it cannot interact.
+- *re-compact* from the big list when the compact list is due and the big list still holds
+  every pair the compaction keeps: with d_1 + d_2 now measured since x0,
+  d_1 + d_2 + max h (1 + margin) + s_c <= R (1 - 1e-5); a kept pair then had
+  r(x0) <= r + d_1 + d_2 < R (the 1e-5 covers the rounding of r^2 in both lists).
+- *rebuild* both lists otherwise.
+
+Without a compact skin (``compact_skin = None``) the list is one level, as before: every due
+compaction is a rebuild, due when any particle moved more than skin/2 or any h grew by more
+than margin/2. Guarantees, checked at run time:
+
+- overflow of either list, a cutoff that became too short (max h (1 + margin) > r_list at a
+  compaction), and an h cap hit are flagged in :class:`Neighbours` so the driver redoes the
+  chunk with larger sizes: no pair within max(h_i, h_j) is ever dropped silently.
 
 **Row blocks.** Neighbour counts can differ by a factor of 30 between a liquid and its vapour,
 so the compact list is split into a few blocks of rows of different widths: a pass costs
 sum_b N_b K_b instead of N K_max. The sizes (N_b, K_b) are static (:class:`NeighbourSpec`);
-at every rebuild the particles are sorted by their count and the N_1 with the fewest
+at every compaction the particles are sorted by their count and the N_1 with the fewest
 neighbours fill block 1, the next N_2 block 2, and so on. A block whose largest count exceeds
 its width sets ``overflow``. Pair passes work on one block at a time (row-side values
 ``x[rows]``); :func:`map_blocks` puts their per-row results back in particle order. With one
@@ -56,8 +72,10 @@ class NeighbourSpec:
     ``blocks``: (rows, width) of the narrow row blocks, narrowest first; the remaining rows
     (the particles with the most neighbours) form the last block, ``k_max`` wide. Empty: one
     block of all particles. ``reach``: the list holds pairs within ``reach`` max(h_i, h_j)
-    (1 + margin) + skin (1; λ = ``Config.cohesion_range`` for the cohesion pass, whose support
-    is λ h).
+    (1 + margin) + compact skin (1; λ = ``Config.cohesion_range`` for the cohesion pass, whose
+    support is λ h). ``skin``: jax-md's skin (the big list reaches r_list + skin);
+    ``compact_skin``: the compact list's (<= ``skin``; None: ``skin``, one level, every
+    compaction a jax-md rebuild; see the module docstring).
     """
 
     box: float
@@ -69,9 +87,22 @@ class NeighbourSpec:
     extra_capacity: int = 0
     blocks: tuple[tuple[int, int], ...] = ()
     reach: float = 1.0
+    compact_skin: float | None = None
 
     def __post_init__(self):  # JSON gives lists; a static jit argument must be hashable
         object.__setattr__(self, "blocks", tuple((int(r), int(k)) for r, k in self.blocks))
+        if self.compact_skin is not None and not 0 < self.compact_skin <= self.skin:
+            raise ValueError(f"compact_skin {self.compact_skin} not in (0, skin = {self.skin}]")
+
+    @property
+    def two_level(self) -> bool:
+        """Are compactions from the standing jax-md list allowed (``compact_skin`` set)?"""
+        return self.compact_skin is not None
+
+    @property
+    def pair_skin(self) -> float:
+        """The compact list's skin (``compact_skin``, or ``skin`` with one level)."""
+        return self.skin if self.compact_skin is None else self.compact_skin
 
     def grown(self, *, r_list=None, k_max=None, margin=None, extra_capacity=None, blocks=None):
         """A larger spec after an overflow (fields left None keep their value)."""
@@ -142,19 +173,23 @@ class PairList(NamedTuple):
 class Neighbours(NamedTuple):
     """Compact neighbour list and its bookkeeping (a pytree).
 
-    - ``pairs``: the :class:`PairList`; ``h_ref`` [N]: h at the last rebuild; ``ref_pos``
+    - ``pairs``: the :class:`PairList`; ``h_ref`` [N]: h at the last compaction; ``ref_pos``
       [N, d]: positions then.
-    - ``big``: the jax-md list; ``n_rebuilds``, ``max_count`` statistics;
+    - ``big``: the jax-md list; ``big_pos`` [N, d]: positions at its build.
+    - ``n_rebuilds`` (jax-md builds), ``n_compactions`` (compactions from a standing jax-md
+      list, not counting those of the rebuilds), ``max_count``: statistics;
       ``overflow`` / ``cutoff_short``: problems that make the driver redo a chunk.
     - ``counts`` [N]: the sorted per-particle neighbour counts, each rank's maximum over the
-      rebuilds since allocation (``counts[-1] == max_count``); blocks are planned from it.
+      compactions since allocation (``counts[-1] == max_count``); blocks are planned from it.
     """
 
     pairs: PairList
     h_ref: jnp.ndarray
     ref_pos: jnp.ndarray
     big: partition.NeighborList
+    big_pos: jnp.ndarray
     n_rebuilds: jnp.ndarray
+    n_compactions: jnp.ndarray
     max_count: jnp.ndarray
     overflow: jnp.ndarray
     cutoff_short: jnp.ndarray
@@ -241,7 +276,7 @@ def _pack(j, keep, own, width):
 
 
 def _compact(big_idx, pos, h, spec: NeighbourSpec):
-    """Keep pairs with r < max(h_i, h_j)(1 + margin) + skin, packed into row blocks.
+    """Keep pairs with r < max(h_i, h_j)(1 + margin) + compact skin, packed into row blocks.
 
     Returns (pairs, sorted counts, overflow of a block)."""
     n = pos.shape[0]
@@ -252,7 +287,7 @@ def _compact(big_idx, pos, h, spec: NeighbourSpec):
     reach = jnp.maximum(h[:, None], h[j]) * (1.0 + spec.margin)
     if spec.reach != 1.0:  # static: the default list compiles as before
         reach = spec.reach * reach
-    reach = reach + spec.skin
+    reach = reach + spec.pair_skin
     keep = valid & (r2 < reach * reach)
     count = jnp.sum(keep, axis=1).astype(jnp.int32)
     layout = spec.layout(n)
@@ -305,7 +340,7 @@ class NeighbourBuilder:
         zero = jnp.zeros((), jnp.int32)
         no = jnp.zeros((), bool)
         packed = _compact_jit(big.idx, pos, h, self.spec)
-        return self._packed(big, pos, h, packed, zero, zero, no, no, packed[1])
+        return self._packed(big, pos, pos, h, packed, zero, zero, zero, no, no, packed[1])
 
     def rebuild(self, nbrs: Neighbours, pos, h) -> Neighbours:
         """Rebuild both lists at ``pos`` (jit-safe); statistics and trouble flags accumulate."""
@@ -316,9 +351,29 @@ class NeighbourBuilder:
         return self._packed(
             big,
             pos,
+            pos,
             h,
             packed,
             nbrs.n_rebuilds + 1,
+            nbrs.n_compactions,
+            nbrs.max_count,
+            nbrs.overflow,
+            nbrs.cutoff_short,
+            jnp.maximum(nbrs.counts, packed[1]),
+        )
+
+    def recompact(self, nbrs: Neighbours, pos, h) -> Neighbours:
+        """Re-compact at ``pos`` from the standing jax-md list (jit-safe; valid only where
+        :meth:`due` says the big list still holds every pair kept)."""
+        packed = _compact(nbrs.big.idx, pos, h, self.spec)
+        return self._packed(
+            nbrs.big,
+            nbrs.big_pos,
+            pos,
+            h,
+            packed,
+            nbrs.n_rebuilds,
+            nbrs.n_compactions + 1,
             nbrs.max_count,
             nbrs.overflow,
             nbrs.cutoff_short,
@@ -326,7 +381,18 @@ class NeighbourBuilder:
         )
 
     def _packed(
-        self, big, pos, h, packed, n_rebuilds, max_count, overflow, short, counts
+        self,
+        big,
+        big_pos,
+        pos,
+        h,
+        packed,
+        n_rebuilds,
+        n_compactions,
+        max_count,
+        overflow,
+        short,
+        counts,
     ) -> Neighbours:
         """The :class:`Neighbours` record of a compacted list, merged with earlier flags."""
         spec = self.spec
@@ -336,25 +402,59 @@ class NeighbourBuilder:
             h_ref=h,
             ref_pos=pos,
             big=big,
+            big_pos=big_pos,
             n_rebuilds=n_rebuilds,
+            n_compactions=n_compactions,
             max_count=jnp.maximum(max_count, ranked[-1]),
             overflow=overflow | block_over | big.did_buffer_overflow.astype(bool),
             cutoff_short=short | (jnp.max(h) * (1 + spec.margin) * spec.reach > spec.r_list),
             counts=counts,
         )
 
+    def due(self, nbrs: Neighbours, pos, h):
+        """(compact, rebuild): scalar bools, whether this step re-compacts from the standing
+        jax-md list or rebuilds both lists (never both; see the module docstring).
+
+        ``h`` is the predicted smoothing length of this step."""
+        spec = self.spec
+        grew = jnp.any(h > nbrs.h_ref * (1.0 + 0.5 * spec.margin))
+        if not spec.two_level:  # one level: every due compaction is a rebuild
+            d = minimum_image(pos - nbrs.ref_pos, spec.box)
+            moved = jnp.max(jnp.sum(d * d, axis=1)) > (0.5 * spec.skin) ** 2
+            return jnp.zeros((), bool), moved | grew
+        pos, h = jax.lax.stop_gradient(pos), jax.lax.stop_gradient(h)
+        due = grew | (_travel(pos, nbrs.ref_pos, spec.box) > spec.compact_skin)
+        need = jnp.max(h) * (1.0 + spec.margin) * spec.reach + spec.compact_skin
+        holds = _travel(pos, nbrs.big_pos, spec.box) + need <= (1.0 - 1e-5) * (
+            spec.r_list + spec.skin
+        )
+        return due & holds, due & ~holds
+
     def update(self, nbrs: Neighbours, pos, h, *, batched: bool = False) -> Neighbours:
-        """Rebuild if any particle moved > skin/2 or any h grew by > margin/2 (jit-safe).
+        """Keep, re-compact or rebuild, as :meth:`due` says (jit-safe).
 
         ``h`` is the predicted smoothing length of this step; ``batched``: the step runs under
-        an ensemble ``vmap`` (rebuild only when a member needs it, see :mod:`jaxsph.batching`)."""
-        spec = self.spec
-        d = minimum_image(pos - nbrs.ref_pos, spec.box)
-        moved = jnp.max(jnp.sum(d * d, axis=1)) > (0.5 * spec.skin) ** 2
-        grew = jnp.any(h > nbrs.h_ref * (1.0 + 0.5 * spec.margin))
-        rebuild = jax.jit(self.rebuild)  # named in the jaxpr: "rebuild"
+        an ensemble ``vmap`` (rebuild or re-compact only when a member needs it, see
+        :mod:`jaxsph.batching`)."""
+        compact, rebuild = self.due(nbrs, pos, h)
+        full = jax.jit(self.rebuild)  # named in the jaxpr: "rebuild"
         cond = member_cond if batched else jax.lax.cond
-        return cond(moved | grew, lambda: rebuild(nbrs, pos, h), lambda: nbrs)
+        if not self.spec.two_level:
+            return cond(rebuild, lambda: full(nbrs, pos, h), lambda: nbrs)
+        recompact = jax.jit(self.recompact)  # named in the jaxpr: "recompact"
+
+        def keep_or_compact():
+            return cond(compact, lambda: recompact(nbrs, pos, h), lambda: nbrs)
+
+        return cond(rebuild, lambda: full(nbrs, pos, h), keep_or_compact)
+
+
+def _travel(pos, ref, box):
+    """d_1 + d_2: the two largest displacements since ``ref`` (minimum image). Two particles
+    can approach each other by at most this much."""
+    d = minimum_image(pos - ref, box)
+    d2 = jax.lax.top_k(jnp.sum(d * d, axis=1), 2)[0]
+    return jnp.sqrt(d2[0]) + jnp.sqrt(d2[1])
 
 
 __all__ = [

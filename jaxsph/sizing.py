@@ -7,6 +7,7 @@ measured neighbour counts (:func:`~jaxsph.neighbours.plan_blocks`).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import jax
@@ -16,6 +17,7 @@ import numpy as np
 from .config import Config, Params
 from .density import h_tolerance, nominal_h, solve_h
 from .kernel import volume_factor
+from .memory import guard_search, largest_h
 from .neighbours import NeighbourBuilder, Neighbours, NeighbourSpec, plan_blocks
 from .state import State
 
@@ -43,6 +45,7 @@ def _fit_neighbours(cfg: Config, pos, h, spec: NeighbourSpec, big=None):
         if big is not None and float(jnp.max(h)) * (1 + spec.margin) * spec.reach <= spec.r_list:
             nbrs = builder.compact(big, pos, h)
         else:
+            guard_search(cfg, pos, spec)  # one-line ConfigError if it cannot fit
             nbrs = builder.allocate(pos, h)
         k_fit, blocks = _plan(cfg, nbrs, cfg.capacity_multiplier)
         if not bool(nbrs.overflow) and not bool(nbrs.cutoff_short):
@@ -86,6 +89,9 @@ def initial_density(cfg: Config, pos, mass, params: Params):
     )
     reach = 1.4 * h0
     spec = _sized_spec(cfg, reach, 8)
+    # before any allocation: the solve's last list must reach the vapour's large h
+    h_big = largest_h(np.asarray(pos), np.asarray(mass), cfg.box, cfg.n_ngb, dim)
+    guard_search(cfg, pos, _sized_spec(cfg, np.array([h_big]), 8, spec))
     big = None
     for _ in range(10):
         spec, nbrs = _fit_neighbours(cfg, pos, reach, spec, big)
@@ -95,8 +101,17 @@ def initial_density(cfg: Config, pos, mass, params: Params):
             break
         reach, big = 1.5 * reach, None
         spec = _sized_spec(cfg, reach, spec.k_max, spec)
+    spec = _with_compact_skin(cfg, spec, dens.h)  # a fraction of the converged mean h
     spec, nbrs = _fit_neighbours(cfg, pos, dens.h, spec, nbrs.big)
     return spec, nbrs, dens
+
+
+def _with_compact_skin(cfg: Config, spec: NeighbourSpec, h) -> NeighbourSpec:
+    """``spec`` with the compact skin ``cfg.compact_skin`` mean(``h``) (at most its skin)."""
+    if cfg.compact_skin is None:
+        return spec
+    skin = min(cfg.compact_skin * float(np.mean(np.asarray(h))), spec.skin)
+    return dataclasses.replace(spec, compact_skin=skin)
 
 
 def support_estimate(cfg: Config, n: int) -> float:
@@ -142,7 +157,7 @@ def initial_spec(h, box, cfg, k_max=None) -> NeighbourSpec:
     skin = cfg.skin * float(h.mean())
     if k_max is None:
         k_max = 8
-    return NeighbourSpec(
+    spec = NeighbourSpec(
         box=float(box),
         r_list=r_list,
         skin=skin,
@@ -151,3 +166,4 @@ def initial_spec(h, box, cfg, k_max=None) -> NeighbourSpec:
         capacity_multiplier=cfg.capacity_multiplier,
         reach=reach,
     )
+    return _with_compact_skin(cfg, spec, h)

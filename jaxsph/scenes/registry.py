@@ -120,12 +120,13 @@ def scene_names() -> list[str]:
 
 
 def config_kinds() -> dict[str, str]:
-    """Config field name -> kind ("int", "float", "bool", "optional_bool")."""
+    """Config field name -> kind ("int", "float", "bool", "optional_bool", "optional_float")."""
     kinds = {}
+    optional = {"bool|None": "optional_bool", "float|None": "optional_float"}
     for f in dataclasses.fields(Config):
         annotation = str(f.type).replace(" ", "")
-        kinds[f.name] = {"int": "int", "float": "float", "bool": "bool"}.get(
-            annotation, "optional_bool" if annotation in ("bool|None", "None|bool") else "float"
+        kinds[f.name] = {"int": "int", "float": "float", "bool": "bool", **optional}.get(
+            annotation, "float"
         )
     return kinds
 
@@ -135,6 +136,7 @@ _DESCRIBE = {
     "float": "a finite number",
     "bool": "true or false",
     "optional_bool": "true, false or none",
+    "optional_float": "a finite number or none",
     "str": "a string",
     "floats": "a comma-separated list of numbers",
     "ints": "a comma-separated list of integers",
@@ -210,6 +212,13 @@ def coerce(key: str, value, kind: str):
         return _to_int(key, value)
     if kind == "float":
         return _to_float(key, value)
+    if kind == "optional_float":
+        if value is None or (isinstance(value, str) and value.strip().lower() in ("none", "")):
+            return None
+        try:
+            return _to_float(key, value)
+        except ConfigError:
+            raise _bad(key, value, kind) from None
     if kind in ("bool", "optional_bool"):
         return _to_bool(key, value, kind)
     if kind == "floats":
