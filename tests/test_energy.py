@@ -2,6 +2,7 @@
 
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 from jaxsph import integrate
 from jaxsph.config import Config
@@ -28,6 +29,8 @@ def _run(dt, t_end=0.25, n_out=5):
     return err, float(dp.max()) / scale, int(s.step)
 
 
+@pytest.mark.slow  # 20-40 s; second-order energy conservation stays in the default suite in
+# tests/test_cohesion.py and tests/test_thermostat.py; benchmarks/energy_drift.py measures it
 def test_energy_drift_momentum_and_second_order():
     err1, dp1, steps1 = _run(5e-4)
     err2, _, steps2 = _run(2.5e-4)

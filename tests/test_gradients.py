@@ -103,16 +103,23 @@ def _derivatives():
     f = jax.jit(lambda t: obs(t)[0])
     jf = jax.jit(jax.jacfwd(obs, has_aux=True))(th)[0]
     jr, (ok, dt) = jax.jit(jax.jacrev(obs, has_aux=True))(th)
-    # the un-checkpointed reverse pass, for one weighted sum of the observables
-    wts = jnp.array([1.0, 10.0, 1.0, 1.0, 100.0])
-    g0 = jax.jit(jax.grad(lambda t: wts @ _make_obs(0)(t)[0]))(th)
-    jr0 = np.asarray(wts @ jr), np.asarray(g0)
     eps = 1e-5 * th
     cols = [
         (f(th + eps[i] * e) - f(th - eps[i] * e)) / (2 * eps[i]) for i, e in enumerate(np.eye(5))
     ]
     fd = jnp.stack(cols, axis=1)
-    return np.asarray(jf), np.asarray(jr), jr0, np.asarray(fd), bool(ok)
+    return np.asarray(jf), np.asarray(jr), np.asarray(fd), bool(ok)
+
+
+@functools.cache
+def _checkpointed_and_plain():
+    """One weighted sum of the observables' gradients: checkpointed (the jacrev above) and
+    from the un-checkpointed reverse pass (compiled only for the slow test)."""
+    cfg, _, _ = _problem()
+    th = _theta(cfg.params())
+    wts = jnp.array([1.0, 10.0, 1.0, 1.0, 100.0])
+    g0 = jax.jit(jax.grad(lambda t: wts @ _make_obs(0)(t)[0]))(th)
+    return np.asarray(wts @ _derivatives()[1]), np.asarray(g0)
 
 
 @functools.cache
@@ -122,7 +129,7 @@ def _run():
 
 
 def test_forward_reverse_and_central_differences_agree():
-    jf, jr, _, fd, ok = _derivatives()
+    jf, jr, fd, ok = _derivatives()
     assert ok  # the differentiated run completed: no failure, no neighbour trouble
     rel_fd = np.abs(jr - fd) / np.abs(fd)
     rel_fwd = np.abs(jf - jr) / np.abs(jr)
@@ -140,7 +147,7 @@ def test_forward_reverse_and_central_differences_agree():
 
 @pytest.mark.slow  # 12 s; rollout checkpointing is also measured by benchmarks/gradient_memory.py
 def test_checkpointing_changes_neither_the_gradient_nor_the_run():
-    _, _, (checkpointed, plain), _, _ = _derivatives()
+    checkpointed, plain = _checkpointed_and_plain()
     np.testing.assert_allclose(checkpointed, plain, rtol=1e-10, atol=0)
     cfg, sim, carry = _problem()
     p0 = cfg.params()

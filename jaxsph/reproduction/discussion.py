@@ -26,9 +26,12 @@ _SPLIT_REASON = (
     "no mass in the paper's model, so a slab started at the Maxwell densities stays there "
     "(1.458 / 0.073, P 0.050) and one started in the frozen state stays there too "
     "(1.462 / 0.114, P 0.071, μ_l - μ_v = -0.22); the model supports a family of "
-    "mechanically balanced states and a run's history picks one. With the cohesion split "
-    "(`cohesion_range = 2`, Nugent & Posch 2000) the frozen slab's vapour relaxes towards "
-    "the binodal (README, Phase coexistence)"
+    "mechanically balanced states and a run's history picks one (the same in 3D, N = 6000: "
+    "vapour 0.078 and 0.118 from the two starts, no particle crossing). With the cohesion "
+    "split (`cohesion_range = 2`, Nugent & Posch 2000) mass crosses the interface and both "
+    "starts converge on the binodal from either side (2D N = 2000, t = 4: vapour 0.0766 "
+    "from the frozen start, 0.0675 from the Maxwell start, binodal 0.0717; README, Phase "
+    "coexistence)"
 )
 
 #: Why a quantity can differ at a reduced scale (keyed by a fragment of the row's name).
