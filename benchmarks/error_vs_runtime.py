@@ -4,10 +4,10 @@
 
 Conduction (physics sheet §8, static, κ = 0.01, to t = 1): 2D N = 1024 ... 16384 (N_ngb 40)
 and 3D N = 2000, 8000 (N_ngb 60) at Δt_max = 1e-3, 1e-2 and 1 (the Eq. 13 criteria alone
-decide; 1e-4, the paper's, at N = 1024), float64 and float32. Error: mean |T - T_exact| over
-50 bins. Spinodal (2D, T0 = 0.8, N_ngb 30, float64, to t = 1.2, seeds 0-2 batched): t_D,
-ξ_l(t = 1) and the late phase densities against the finest run (N = 2000), as ensemble means
-with their standard errors.
+decide; 1e-4, the paper's, at N = 1024 and 4096), float64 and float32. Error: mean
+|T - T_exact| over 50 bins. Spinodal (2D, T0 = 0.8, N_ngb 30, float64, to t = 1.5, seeds 0-2
+batched): t_D, ξ_l(t = 1.2) and the late phase densities against the finest run (N = 2000), as
+ensemble means with their standard errors.
 
 Writes ``error_vs_runtime.json``, ``error_vs_runtime.md`` and ``pareto.png`` into DIR; prints
 the tables, the Pareto fronts and the measured orders. Nothing is asserted (a report).
@@ -41,8 +41,8 @@ def conduction_grid(quick: bool) -> list[dict]:
             for dt in (2e-4, 1e-3, 1.0)
         ]
     grid = []
-    for n in (1024, 4096, 16384):  # the paper's 1e-4 only at the smallest N (200 s at 4096)
-        dts = (1e-4, 1e-3, 1e-2, 1.0) if n == 1024 else (1e-3, 1e-2, 1.0)
+    for n in (1024, 4096, 16384):  # the paper's 1e-4 (the dt reference) only below 16384
+        dts = (1e-4, 1e-3, 1e-2, 1.0) if n < 16384 else (1e-3, 1e-2, 1.0)
         grid += [dict(dim=2, n=n, n_ngb=40, dt_max=dt, dtype="float64") for dt in dts]
     grid += [dict(dim=2, n=4096, n_ngb=40, dt_max=dt, dtype="float32") for dt in (1e-3, 1.0)]
     for n in (2000, 8000):
@@ -85,6 +85,9 @@ def _conduction_orders(rows) -> dict:
             ref = np.asarray(at_n[0]["profile"])
             steps = [r["t_end"] / r["steps"] for r in at_n[1:]]  # the mean Δt actually taken
             diffs = [float(np.mean(np.abs(np.asarray(r["profile"]) - ref))) for r in at_n[1:]]
+            ref_dt = at_n[0]["t_end"] / at_n[0]["steps"]
+            if len(set(steps)) < 2 or 5.0 * ref_dt > min(steps):
+                continue  # no reference 5x finer, or the criteria set one Δt for all rows
             out[f"{dim}D N={n} order in mean dt"] = accuracy.convergence_order(steps, diffs)
             out[f"{dim}D N={n} dt part of the error (largest dt)"] = diffs[-1]
     return out
@@ -193,7 +196,7 @@ def main(argv=None):
             print(f"conduction {c}: {r['wall_s']:.1f} s, MAE {r['error_mae']:.3e}", flush=True)
     if args.only in (None, "spinodal"):
         for c in spinodal_grid(args.quick):
-            r = accuracy.spinodal_case(n_ngb=30, t_end=1.2, t_xi=1.0, **c)
+            r = accuracy.spinodal_case(n_ngb=30, t_end=1.5, t_xi=1.2, **c)
             spin.append(r)
             print(f"spinodal {c}: {r['wall_s']:.0f} s, t_D {r['t_D']}", flush=True)
         _spinodal_errors(spin)
