@@ -95,7 +95,7 @@ def search_estimate(pos, spec: NeighbourSpec, dim: int, dtype) -> SearchEstimate
     per_side, side = _cells(spec.box, cutoff)
     cell_list = use_cell_list(spec, n, dim) and cutoff < np.float32(spec.box) / 3.0
     ball = math.pi ** (dim / 2) / math.gamma(dim / 2 + 1) * cutoff**dim
-    k, cell_max, cell_bytes = float(n), 0, 0
+    k, cell_max, cell_bytes, counts = float(n), 0, 0, None
     if per_side >= 3:
         counts = _cell_counts(pos, per_side, side)
         k = counts.max() / side**dim * ball  # the fullest cell's density in the cutoff ball
@@ -103,7 +103,10 @@ def search_estimate(pos, spec: NeighbourSpec, dim: int, dtype) -> SearchEstimate
     if cell_list:
         # jax-md sizes the cells' capacity on the grid of cells of side `side` recomputed in
         # float32, which can have one cell per side fewer (L / fl(L / 7) < 7)
-        cell_max = int(_cell_counts(pos, *_cells(spec.box, side)).max())
+        grid = _cells(spec.box, side)
+        if counts is None or grid[0] != per_side:
+            counts = _cell_counts(pos, *grid)
+        cell_max = int(counts.max())
         capacity = int(cell_max * spec.capacity_multiplier) + spec.extra_capacity
         m = 3**dim * capacity
         per_entry = (dim + 2) * f + _CELL_INDEX_BYTES
