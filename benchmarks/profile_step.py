@@ -87,7 +87,7 @@ def step_inputs(sim, carry, params):
         h_cap = carry.nbrs.h_ref * (1.0 + spec.margin)
         h_guess = jnp.minimum(h_guess, h_cap)
         dens = solve_h(
-            pos, s.mass, h_guess, carry.nbrs.pairs, cfg.box, params.n_ngb, cfg, h_cap,
+            pos, s.mass, h_guess, carry.nbrs.hydro, cfg.box, params.n_ngb, cfg, h_cap,
             cfg.h_iters, cfg.h_extra_iters, linearised=cfg.h_linearised,
         )  # fmt: skip
         T = _predicted_temperature(u_pred, s._replace(rho=dens.rho), params, cfg)
@@ -138,7 +138,7 @@ def piece_fns(sim, carry, params, which=None) -> dict:
     cfg, spec, builder = sim.cfg, sim.spec, sim.builder
     s, nbrs = carry.state, carry.nbrs
     x = step_inputs(sim, carry, params)
-    pairs, box = nbrs.pairs, cfg.box
+    pairs, box = nbrs.hydro, cfg.box
     want = set(which) if which else None
     out = {}
 

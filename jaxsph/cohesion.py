@@ -29,8 +29,9 @@ and m_k dv_k/dt = -dE_coh/dx_k = a sum_i m_i d rho_bar_i / dx_k gives, with grad
                    - sum_j m_j [(-a zeta_k) F(r, h_k) + (-a zeta_j) F(r, h_j)] r_kj.
 
 The second line has the form of the grad-h pressure term of Eq. 6: the engine adds -a zeta_i to
-A_i = f_i P_th,i / rho_i^2 in the ordinary pair pass (:func:`jaxsph.forces.hydro_pass`), and
-the first line is the explicit H-term of that pass.
+A_i = f_i P_th,i / rho_i^2 in the ordinary pair pass (:func:`jaxsph.forces.hydro_pass`, on the
+short list of support h), and the first line is the explicit H-term, summed in the same pass
+over the long list as rho_bar (:func:`cohesive_density` with ``vel``).
 
 **Energy.** d rho_bar_i/dt = sum_j m_j v_ij . grad_i W_ij(H_i) + zeta_i sum_j m_j v_ij .
 grad_i W_ij(h_i), so
@@ -56,8 +57,10 @@ the stiffness a mode of wavelength ~h feels (the cohesive force is smoothed over
 without rho_bar at fixed T: u <- u + a (rho - rho_bar), so a run set up with ``T`` starts at
 that T (a given ``u`` is read in the paper's convention u = k T - a rho).
 
-The neighbour list of a run with the option reaches λ max(h_i, h_j) (``NeighbourSpec.reach``),
-so every pass, not only this one, sums over about λ^d times the pairs.
+**Lists.** A run with the option keeps two compact lists (:mod:`jaxsph.neighbours`): the long
+one reaching λ max(h_i, h_j) (``NeighbourSpec.reach``) for this module's single pass (rho_bar,
+its H-derivative and the explicit H-terms together), and the short one of the paper's model for
+the h solve and the hydro pass. Only the long pass pays the λ^d times as many pairs.
 """
 
 from __future__ import annotations
@@ -69,40 +72,76 @@ import jax.numpy as jnp
 
 from . import eos, kernel
 from .density import _corrected, summation
-from .neighbours import PairList, map_blocks, pair_separations
+from .neighbours import PairList, map_blocks, pair_separations, row_values
 
 
 class Cohesion(NamedTuple):
-    """The long-range density rho_bar [N], the support H = λ h [N] it is summed with, and
-    zeta [N], the coefficient of its h-dependence (module docstring)."""
+    """The long-range density rho_bar [N], the support H = λ h [N] it is summed with, zeta [N],
+    the coefficient of its h-dependence, and (None unless asked for) the explicit H-terms of
+    the acceleration [N, d] and du/dt [N] (module docstring)."""
 
     rho: jnp.ndarray
     H: jnp.ndarray
     zeta: jnp.ndarray
+    acc: jnp.ndarray | None = None
+    dudt: jnp.ndarray | None = None
+
+
+def _block_sums(pos, vel, mass, H, b, box):
+    """One block's raw sum_j m_j W(r_ij, H_i), its H_i-derivative and, with ``vel``,
+    sum_j m_j [F(r, H_i) + F(r, H_j)] r_ij and sum_j m_j F(r, H_i) v_ij . r_ij."""
+    dim = pos.shape[1]
+    dxs, r2 = pair_separations(pos, b.idx, box, b.rows)
+    raw, draw = summation(r2, b.mask, mass, b.idx, H, dim, b.rows)
+    if vel is None:
+        return raw, draw
+    ok = b.mask & (r2 > 0)
+    r = jnp.where(ok, jnp.sqrt(jnp.where(ok, r2, 1.0)), 0.0)
+    inv_H = 1.0 / H
+    F_i, F_j = cohesive_factors(r, b.mask, row_values(inv_H, b.rows)[:, None], inv_H[b.idx], dim)
+    mj = jnp.where(b.mask, mass[b.idx], 0.0)
+    mF = mj * (F_i + F_j)
+    push = jnp.stack([jnp.sum(mF * d, axis=1) for d in dxs], axis=1)
+    vdotr = sum(
+        (row_values(vel[:, k], b.rows)[:, None] - vel[:, k][b.idx]) * dxs[k] for k in range(dim)
+    )
+    return raw, draw, push, jnp.sum(mj * F_i * vdotr, axis=1)
 
 
 @jax.jit
-def _cohesive_sums(pos, mass, H, pairs: PairList, box):
-    """Raw sum_j m_j W(r_ij, H_i) and its H_i-derivative, block by block (self included)."""
-    dim = pos.shape[1]
-    r2s = [pair_separations(pos, b.idx, box, b.rows)[1] for b in pairs.blocks]
-    return map_blocks(lambda b, r2: summation(r2, b.mask, mass, b.idx, H, dim, b.rows), pairs, r2s)
+def _cohesive_sums(pos, vel, mass, H, pairs: PairList, box):
+    """:func:`_block_sums` over every block, in particle order (self included)."""
+    return map_blocks(lambda b: _block_sums(pos, vel, mass, H, b, box), pairs)
 
 
-def cohesive_density(pos, mass, h, rho, f, pairs: PairList, box, n_ngb, cfg) -> Cohesion:
+def cohesive_density(
+    pos, mass, h, rho, f, pairs: PairList, box, n_ngb, cfg, *, vel=None, a=None
+) -> Cohesion:
     """rho_bar, H and zeta for smoothing lengths ``h`` with density ``rho`` and grad-h factor
-    ``f`` (the h solve's; ``pairs`` must reach λ h, see ``NeighbourSpec.reach``).
+    ``f`` (the h solve's; ``pairs`` must reach λ h: ``Neighbours.pairs``, see
+    ``NeighbourSpec.reach``). With velocities ``vel`` and the vdW ``a`` the same pass also
+    sums the explicit H-terms, ``acc`` = a sum_j m_j [F(r, H_i) + F(r, H_j)] r_ij and
+    ``dudt`` = -a sum_j m_j F(r, H_i) v_ij . r_ij (module docstring; add them to the hydro
+    pass's rates with :func:`add_long_range`).
 
     zeta_i = λ (d rho_bar_i/d H_i) (-h_i f_i / (d rho_i)), the h(x) dependence of H_i."""
     dim = pos.shape[1]
     lam = float(cfg.cohesion_range)
     H = lam * h
-    raw, draw = _cohesive_sums(pos, mass, H, pairs, box)
+    sums = _cohesive_sums(pos, vel, mass, H, pairs, box)
     rho_bar, drho_dH, _ = _corrected(
-        raw, draw, mass, H, dim, n_ngb * lam**dim, cfg.use_bias_correction
+        sums[0], sums[1], mass, H, dim, n_ngb * lam**dim, cfg.use_bias_correction
     )
     zeta = -lam * drho_dH * h * f / (dim * rho)
-    return Cohesion(rho=rho_bar, H=H, zeta=zeta)
+    if vel is None:
+        return Cohesion(rho=rho_bar, H=H, zeta=zeta)
+    return Cohesion(rho=rho_bar, H=H, zeta=zeta, acc=a * sums[2], dudt=-a * sums[3])
+
+
+def add_long_range(rates, coh: Cohesion):
+    """``rates`` (:class:`jaxsph.forces.Rates` of the hydro pass with ``cohesion_zeta``) with
+    the explicit H-terms of ``coh`` added: the full rates of the option."""
+    return rates._replace(acc=rates.acc + coh.acc, dudt=rates.dudt + coh.dudt)
 
 
 def cohesive_factors(r, mask, inv_H_i, inv_H_j, dim):

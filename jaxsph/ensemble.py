@@ -198,7 +198,9 @@ def _stack(carries: Sequence[Carry]) -> Carry:
     return jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *carries)
 
 
-def _covering(specs: Sequence[NeighbourSpec], *, k_max: int, blocks) -> NeighbourSpec:
+def _covering(
+    specs: Sequence[NeighbourSpec], *, k_max: int, blocks, short_k_max: int, short_blocks
+) -> NeighbourSpec:
     """The first of ``specs`` with the widest reach, margin and jax-md headroom of them all."""
     return specs[0].grown(
         r_list=max(s.r_list for s in specs),
@@ -206,6 +208,8 @@ def _covering(specs: Sequence[NeighbourSpec], *, k_max: int, blocks) -> Neighbou
         extra_capacity=max(s.extra_capacity for s in specs),
         k_max=k_max,
         blocks=blocks,
+        short_k_max=short_k_max,
+        short_blocks=short_blocks,
     )
 
 
@@ -215,7 +219,18 @@ def _common_spec(cfg: Config, sims: Sequence[Simulation], nbrs: Sequence[Neighbo
     specs = [s.spec for s in sims]
     counts = np.max(np.stack([np.asarray(x.counts) for x in nbrs]), axis=0)
     k_fit, blocks = plan_blocks(counts, cfg.neighbour_blocks, cfg.capacity_multiplier)
-    return _covering(specs, k_max=max(k_fit, *(s.k_max for s in specs)), blocks=blocks)
+    short_k, short_blocks = specs[0].short_k_max, specs[0].short_blocks
+    if specs[0].split:  # the short list of the cohesion option, planned the same way
+        short = np.max(np.stack([np.asarray(x.short_counts) for x in nbrs]), axis=0)
+        short_k, short_blocks = plan_blocks(short, cfg.neighbour_blocks, cfg.capacity_multiplier)
+        short_k = max(short_k, *(s.short_k_max for s in specs))
+    return _covering(
+        specs,
+        k_max=max(k_fit, *(s.k_max for s in specs)),
+        blocks=blocks,
+        short_k_max=short_k,
+        short_blocks=short_blocks,
+    )
 
 
 def _resized(ens: Ensemble, specs: Sequence[NeighbourSpec]) -> Ensemble:
@@ -223,7 +238,14 @@ def _resized(ens: Ensemble, specs: Sequence[NeighbourSpec]) -> Ensemble:
     blocks are those of the widest spec (the last of equally wide ones)."""
     every = [ens.spec, *specs]
     widest = max(reversed(every), key=lambda s: s.k_max)
-    spec = _covering(every, k_max=widest.k_max, blocks=widest.blocks)
+    short = max(reversed(every), key=lambda s: s.short_k_max)
+    spec = _covering(
+        every,
+        k_max=widest.k_max,
+        blocks=widest.blocks,
+        short_k_max=short.short_k_max,
+        short_blocks=short.short_blocks,
+    )
     return Ensemble(ens.cfg, spec, ens.n, ens.size)
 
 

@@ -13,6 +13,7 @@ TEMPERATURE = 4
 H_SOLVE = 8
 TIMESTEP = 16
 DT_FORCED = 64
+SUPPORT = 128
 
 MESSAGES = {
     NAN: "NaN or Inf in the particle state",
@@ -23,6 +24,11 @@ MESSAGES = {
     DT_FORCED: (
         "the forced step dt_max (fixed_dt) exceeds the Eq. 13 criteria by more than "
         "dt_overshoot; lower dt_max, raise dt_overshoot or drop fixed_dt"
+    ),
+    SUPPORT: (
+        "a kernel support (h, or cohesion_range h with the cohesion option) reached half the "
+        "box, where the minimum image misses pairs; use more particles, a smaller n_ngb or "
+        "a smaller cohesion_range"
     ),
 }
 

@@ -13,7 +13,6 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from . import cohesion as cohesion_terms
 from . import conduction, hydro, kernel, viscosity
 from .neighbours import PairList, map_blocks, pair_separations, row_values
 
@@ -89,15 +88,16 @@ def hydro_pass(
     use_viscosity: bool,
     use_conduction: bool,
     rows=None,
-    cohesion=None,
+    cohesion_zeta=None,
 ) -> Rates:
     """Accelerations and energy rates of Eqs. 6, 8 (+ Eq. 10, + Eq. 9 when enabled) for the
     rows of ``idx`` (``rows``: their particles, None for all particles in order).
 
-    ``cohesion``: None, or (zeta, H) of the cohesion option (:mod:`jaxsph.cohesion`; P is then
-    the thermal pressure): A_i becomes f_i P_i / rho_i^2 - a zeta_i, and the explicit
-    long-range terms a sum_j m_j [F(r, H_i) + F(r, H_j)] r_ij (acceleration) and
-    -a sum_j m_j F(r, H_i) v_ij . r_ij (du/dt) are added.
+    ``cohesion_zeta``: None, or zeta [N] of the cohesion option (:mod:`jaxsph.cohesion`; P is
+    then the thermal pressure): A_i becomes f_i P_i / rho_i^2 - a zeta_i. The option's
+    explicit long-range terms are summed over the long list by
+    :func:`jaxsph.cohesion.cohesive_density` and added with
+    :func:`jaxsph.cohesion.add_long_range`.
 
     The pressure and viscous pair coefficients are added before the reductions, so each
     acceleration component is one sum over the pairs.
@@ -108,19 +108,11 @@ def hydro_pass(
         (own(vel[:, k])[:, None] - vel[:, k][idx]) * geo.dxs[k] for k in range(pos.shape[1])
     )
     A = hydro.pressure_factor(f, P, rho)
-    if cohesion is not None:
-        zeta, H = cohesion
-        A = A - params.a * zeta
+    if cohesion_zeta is not None:
+        A = A - params.a * cohesion_zeta
     coef = hydro.pair_coefficient(own(A), A[idx], geo.F_i, geo.F_j)
     flux = hydro.velocity_flux(geo.mj, geo.F_i, vdotr)
     dudt = own(A) * flux
-    if cohesion is not None:
-        inv_H = 1.0 / H
-        FH_i, FH_j = cohesion_terms.cohesive_factors(
-            geo.r, mask, own(inv_H)[:, None], inv_H[idx], pos.shape[1]
-        )
-        coef = coef - params.a * (FH_i + FH_j)
-        dudt = dudt - params.a * hydro.velocity_flux(geo.mj, FH_i, vdotr)
 
     w = viscosity.approach_speed(vdotr, geo.inv_r)
     c_i = own(c)
@@ -145,7 +137,7 @@ def hydro_pass(
 
 def all_rates(pairs: PairList, pos, vel, mass, h, rho, f, T, P, c, box, params, **terms) -> Rates:
     """:func:`hydro_pass` over every row block of ``pairs``, in particle order (``terms``:
-    ``use_viscosity``, ``use_conduction``, optionally ``cohesion``)."""
+    ``use_viscosity``, ``use_conduction``, optionally ``cohesion_zeta``)."""
 
     def block(b):
         return hydro_pass(

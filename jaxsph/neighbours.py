@@ -44,6 +44,14 @@ past a boundary, the surplus lands in the narrower block and overflows its width
 boundaries that minimise sum_b N_b K_b, a further block is taken only when it saves at least
 10 % of the slots (each block costs extra gathers and launches).
 
+**Short list of the cohesion option.** With ``reach`` = λ > 1 every compaction packs two
+lists from the same big-list entries: ``pairs`` reaching λ max(h_i, h_j)(1 + margin) + s_c
+(the long-range cohesion pass, :mod:`jaxsph.cohesion`) and ``short`` reaching
+max(h_i, h_j)(1 + margin) + s_c (the h solve and the hydro pass, :attr:`Neighbours.hydro`),
+with its own row blocks (``short_k_max``, ``short_blocks``) and counts. The keep / re-compact /
+rebuild rules above hold for both with the same d_1 + d_2, so the hydro passes sum over the
+pairs of the paper's model, not λ^d times as many.
+
 Padding entries point to the particle itself and carry ``mask = False``.
 """
 
@@ -73,7 +81,9 @@ class NeighbourSpec:
     (the particles with the most neighbours) form the last block, ``k_max`` wide. Empty: one
     block of all particles. ``reach``: the list holds pairs within ``reach`` max(h_i, h_j)
     (1 + margin) + compact skin (1; λ = ``Config.cohesion_range`` for the cohesion pass, whose
-    support is λ h). ``skin``: jax-md's skin (the big list reaches r_list + skin);
+    support is λ h; with λ > 1 a second, short list of reach 1 serves the hydro passes, its
+    blocks ``short_blocks`` and widest width ``short_k_max``). ``skin``: jax-md's skin (the
+    big list reaches r_list + skin);
     ``compact_skin``: the compact list's (<= ``skin``; None: ``skin``, one level, every
     compaction a jax-md rebuild; see the module docstring).
     """
@@ -88,9 +98,13 @@ class NeighbourSpec:
     blocks: tuple[tuple[int, int], ...] = ()
     reach: float = 1.0
     compact_skin: float | None = None
+    short_k_max: int = 8
+    short_blocks: tuple[tuple[int, int], ...] = ()
 
     def __post_init__(self):  # JSON gives lists; a static jit argument must be hashable
-        object.__setattr__(self, "blocks", tuple((int(r), int(k)) for r, k in self.blocks))
+        for name in ("blocks", "short_blocks"):
+            blocks = tuple((int(r), int(k)) for r, k in getattr(self, name))
+            object.__setattr__(self, name, blocks)
         if self.compact_skin is not None and not 0 < self.compact_skin <= self.skin:
             raise ValueError(f"compact_skin {self.compact_skin} not in (0, skin = {self.skin}]")
 
@@ -100,39 +114,73 @@ class NeighbourSpec:
         return self.compact_skin is not None
 
     @property
+    def split(self) -> bool:
+        """Is there a separate short list for the hydro passes (``reach`` > 1)?"""
+        return self.reach != 1.0
+
+    @property
     def pair_skin(self) -> float:
         """The compact list's skin (``compact_skin``, or ``skin`` with one level)."""
         return self.skin if self.compact_skin is None else self.compact_skin
 
-    def grown(self, *, r_list=None, k_max=None, margin=None, extra_capacity=None, blocks=None):
+    def grown(
+        self,
+        *,
+        r_list=None,
+        k_max=None,
+        margin=None,
+        extra_capacity=None,
+        blocks=None,
+        short_k_max=None,
+        short_blocks=None,
+    ):
         """A larger spec after an overflow (fields left None keep their value)."""
-        return dataclasses.replace(
-            self,
-            r_list=self.r_list if r_list is None else r_list,
-            k_max=self.k_max if k_max is None else k_max,
-            margin=self.margin if margin is None else margin,
-            extra_capacity=self.extra_capacity if extra_capacity is None else extra_capacity,
-            blocks=self.blocks if blocks is None else blocks,
+        given = dict(
+            r_list=r_list,
+            k_max=k_max,
+            margin=margin,
+            extra_capacity=extra_capacity,
+            blocks=blocks,
+            short_k_max=short_k_max,
+            short_blocks=short_blocks,
         )
+        return dataclasses.replace(self, **{k: v for k, v in given.items() if v is not None})
 
     def layout(self, n: int) -> tuple[tuple[int, int], ...]:
         """(rows, width) of every block for ``n`` particles, the widest last."""
-        rest = n - sum(r for r, _ in self.blocks)
-        if rest < 1 or any(r < 1 or k < 1 for r, k in self.blocks):
-            raise ValueError(f"row blocks {self.blocks} do not fit {n} particles")
-        return (*self.blocks, (rest, self.k_max))
+        return _layout(n, self.blocks, self.k_max)
+
+    def short_layout(self, n: int) -> tuple[tuple[int, int], ...]:
+        """The short list's (rows, width) per block (:attr:`split` specs only)."""
+        return _layout(n, self.short_blocks, self.short_k_max)
 
     def slots(self, n: int) -> int:
         """Listed pair slots sum_b N_b K_b (the cost of one pass)."""
         return sum(r * k for r, k in self.layout(n))
 
     def widened(self, factor: float, n: int) -> NeighbourSpec:
-        """Every block ``factor`` wider, and ``factor`` more rows above each block boundary."""
-        layout = self.layout(n)
-        above = np.cumsum([r for r, _ in layout][::-1])[::-1]  # rows from each block up
-        edges = [n] + [min(n, math.ceil(factor * int(a))) for a in above[1:]]
-        k_max, blocks = blocks_from_edges(edges, [math.ceil(factor * k) for _, k in layout])
-        return self.grown(k_max=k_max, blocks=blocks)
+        """Every block ``factor`` wider, and ``factor`` more rows above each block boundary
+        (both lists of a :attr:`split` spec)."""
+        k_max, blocks = _widened(self.layout(n), factor, n)
+        if not self.split:
+            return self.grown(k_max=k_max, blocks=blocks)
+        short_k, short_blocks = _widened(self.short_layout(n), factor, n)
+        return self.grown(
+            k_max=k_max, blocks=blocks, short_k_max=short_k, short_blocks=short_blocks
+        )
+
+
+def _layout(n: int, blocks, k_max: int) -> tuple[tuple[int, int], ...]:
+    rest = n - sum(r for r, _ in blocks)
+    if rest < 1 or any(r < 1 or k < 1 for r, k in blocks):
+        raise ValueError(f"row blocks {blocks} do not fit {n} particles")
+    return (*blocks, (rest, k_max))
+
+
+def _widened(layout, factor: float, n: int):
+    above = np.cumsum([r for r, _ in layout][::-1])[::-1]  # rows from each block up
+    edges = [n] + [min(n, math.ceil(factor * int(a))) for a in above[1:]]
+    return blocks_from_edges(edges, [math.ceil(factor * k) for _, k in layout])
 
 
 class Block(NamedTuple):
@@ -181,6 +229,8 @@ class Neighbours(NamedTuple):
       ``overflow`` / ``cutoff_short``: problems that make the driver redo a chunk.
     - ``counts`` [N]: the sorted per-particle neighbour counts, each rank's maximum over the
       compactions since allocation (``counts[-1] == max_count``); blocks are planned from it.
+    - ``short`` / ``short_counts``: the short list of a :attr:`NeighbourSpec.split` spec and
+      its counts (None otherwise); :attr:`hydro` is the list the h solve and hydro pass use.
     """
 
     pairs: PairList
@@ -194,6 +244,14 @@ class Neighbours(NamedTuple):
     overflow: jnp.ndarray
     cutoff_short: jnp.ndarray
     counts: jnp.ndarray
+    short: PairList | None = None
+    short_counts: jnp.ndarray | None = None
+
+    @property
+    def hydro(self) -> PairList:
+        """The pairs within max(h_i, h_j) (1 + margin) + compact skin: ``short`` with the
+        cohesion option, else ``pairs``."""
+        return self.pairs if self.short is None else self.short
 
 
 def map_blocks(fn, pairs: PairList, *per_block):
@@ -275,26 +333,25 @@ def _pack(j, keep, own, width):
     return idx, mask
 
 
-def _compact(big_idx, pos, h, spec: NeighbourSpec):
-    """Keep pairs with r < max(h_i, h_j)(1 + margin) + compact skin, packed into row blocks.
+class Packed(NamedTuple):
+    """A compaction's lists, sorted counts and block overflows (short ones: None unless split)."""
 
-    Returns (pairs, sorted counts, overflow of a block)."""
-    n = pos.shape[0]
-    valid = big_idx < n
-    self_idx = jnp.arange(n, dtype=big_idx.dtype)
-    j = jnp.where(valid, big_idx, self_idx[:, None])
-    _, r2 = pair_separations(pos, j, spec.box)
-    reach = jnp.maximum(h[:, None], h[j]) * (1.0 + spec.margin)
-    if spec.reach != 1.0:  # static: the default list compiles as before
-        reach = spec.reach * reach
-    reach = reach + spec.pair_skin
-    keep = valid & (r2 < reach * reach)
+    pairs: PairList
+    ranked: jnp.ndarray
+    over: jnp.ndarray
+    short: PairList | None = None
+    short_ranked: jnp.ndarray | None = None
+    short_over: jnp.ndarray | None = None
+
+
+def _pack_blocks(j, keep, layout, self_idx):
+    """(PairList, sorted counts, overflow of a block) of the ``keep`` entries of ``j``."""
     count = jnp.sum(keep, axis=1).astype(jnp.int32)
-    layout = spec.layout(n)
     if len(layout) == 1:
-        idx, mask = _pack(j, keep, self_idx, spec.k_max)
-        return PairList((Block(None, idx, mask),), None), jnp.sort(count), count.max() > spec.k_max
-    order = jnp.argsort(count, stable=True).astype(big_idx.dtype)
+        width = layout[0][1]
+        idx, mask = _pack(j, keep, self_idx, width)
+        return PairList((Block(None, idx, mask),), None), jnp.sort(count), count.max() > width
+    order = jnp.argsort(count, stable=True).astype(j.dtype)
     ranked = count[order]
     blocks, over, start = [], jnp.zeros((), bool), 0
     for rows_b, width in layout:
@@ -303,8 +360,31 @@ def _compact(big_idx, pos, h, spec: NeighbourSpec):
         blocks.append(Block(rows, idx, mask))
         over = over | (ranked[start + rows_b - 1] > width)
         start += rows_b
-    inverse = jnp.zeros(n, big_idx.dtype).at[order].set(self_idx)
+    inverse = jnp.zeros(j.shape[0], j.dtype).at[order].set(self_idx)
     return PairList(tuple(blocks), inverse), ranked, over
+
+
+def _compact(big_idx, pos, h, spec: NeighbourSpec) -> Packed:
+    """Keep pairs with r < reach max(h_i, h_j)(1 + margin) + compact skin, packed into row
+    blocks (and, for a split spec, those with r < max(h_i, h_j)(1 + margin) + compact skin
+    into the short list's blocks)."""
+    n = pos.shape[0]
+    valid = big_idx < n
+    self_idx = jnp.arange(n, dtype=big_idx.dtype)
+    j = jnp.where(valid, big_idx, self_idx[:, None])
+    _, r2 = pair_separations(pos, j, spec.box)
+    base = jnp.maximum(h[:, None], h[j]) * (1.0 + spec.margin)
+    reach = base
+    if spec.split:  # static: the default list compiles as before
+        reach = spec.reach * base
+    reach = reach + spec.pair_skin
+    keep = valid & (r2 < reach * reach)
+    long = _pack_blocks(j, keep, spec.layout(n), self_idx)
+    if not spec.split:
+        return Packed(*long)
+    short_reach = base + spec.pair_skin
+    keep_short = valid & (r2 < short_reach * short_reach)
+    return Packed(*long, *_pack_blocks(j, keep_short, spec.short_layout(n), self_idx))
 
 
 @functools.partial(jax.jit, static_argnames="spec")
@@ -337,10 +417,8 @@ class NeighbourBuilder:
 
     def compact(self, big: partition.NeighborList, pos, h) -> Neighbours:
         """Neighbours from an existing jax-md list ``big`` built at ``pos`` (host side)."""
-        zero = jnp.zeros((), jnp.int32)
-        no = jnp.zeros((), bool)
         packed = _compact_jit(big.idx, pos, h, self.spec)
-        return self._packed(big, pos, pos, h, packed, zero, zero, zero, no, no, packed[1])
+        return self._packed(big, pos, pos, h, packed, None, 0, 0)
 
     def rebuild(self, nbrs: Neighbours, pos, h) -> Neighbours:
         """Rebuild both lists at ``pos`` (jit-safe); statistics and trouble flags accumulate."""
@@ -348,67 +426,48 @@ class NeighbourBuilder:
         with quiet_jaxmd():  # traced once per compiled step
             big = self.fn.update(pos, forced)
         packed = _compact(big.idx, pos, h, self.spec)
-        return self._packed(
-            big,
-            pos,
-            pos,
-            h,
-            packed,
-            nbrs.n_rebuilds + 1,
-            nbrs.n_compactions,
-            nbrs.max_count,
-            nbrs.overflow,
-            nbrs.cutoff_short,
-            jnp.maximum(nbrs.counts, packed[1]),
-        )
+        return self._packed(big, pos, pos, h, packed, nbrs, nbrs.n_rebuilds + 1, nbrs.n_compactions)
 
     def recompact(self, nbrs: Neighbours, pos, h) -> Neighbours:
         """Re-compact at ``pos`` from the standing jax-md list (jit-safe; valid only where
         :meth:`due` says the big list still holds every pair kept)."""
         packed = _compact(nbrs.big.idx, pos, h, self.spec)
         return self._packed(
-            nbrs.big,
-            nbrs.big_pos,
-            pos,
-            h,
-            packed,
-            nbrs.n_rebuilds,
-            nbrs.n_compactions + 1,
-            nbrs.max_count,
-            nbrs.overflow,
-            nbrs.cutoff_short,
-            jnp.maximum(nbrs.counts, packed[1]),
+            nbrs.big, nbrs.big_pos, pos, h, packed, nbrs, nbrs.n_rebuilds, nbrs.n_compactions + 1
         )
 
     def _packed(
-        self,
-        big,
-        big_pos,
-        pos,
-        h,
-        packed,
-        n_rebuilds,
-        n_compactions,
-        max_count,
-        overflow,
-        short,
-        counts,
+        self, big, big_pos, pos, h, packed: Packed, prev, n_rebuilds, n_compactions
     ) -> Neighbours:
-        """The :class:`Neighbours` record of a compacted list, merged with earlier flags."""
+        """The :class:`Neighbours` record of a compacted list, merged with the statistics and
+        trouble flags of ``prev`` (None: a fresh list)."""
         spec = self.spec
-        pairs, ranked, block_over = packed
+        over = packed.over if packed.short is None else packed.over | packed.short_over
+        counts, short_counts = packed.ranked, packed.short_ranked
+        max_count = packed.ranked[-1]
+        overflow = over | big.did_buffer_overflow.astype(bool)
+        short = jnp.max(h) * (1 + spec.margin) * spec.reach > spec.r_list
+        if prev is not None:
+            counts = jnp.maximum(prev.counts, counts)
+            if short_counts is not None:
+                short_counts = jnp.maximum(prev.short_counts, short_counts)
+            max_count = jnp.maximum(prev.max_count, max_count)
+            overflow = overflow | prev.overflow
+            short = short | prev.cutoff_short
         return Neighbours(
-            pairs=pairs,
+            pairs=packed.pairs,
             h_ref=h,
             ref_pos=pos,
             big=big,
             big_pos=big_pos,
-            n_rebuilds=n_rebuilds,
-            n_compactions=n_compactions,
-            max_count=jnp.maximum(max_count, ranked[-1]),
-            overflow=overflow | block_over | big.did_buffer_overflow.astype(bool),
-            cutoff_short=short | (jnp.max(h) * (1 + spec.margin) * spec.reach > spec.r_list),
+            n_rebuilds=jnp.asarray(n_rebuilds, jnp.int32),
+            n_compactions=jnp.asarray(n_compactions, jnp.int32),
+            max_count=max_count,
+            overflow=overflow,
+            cutoff_short=short,
             counts=counts,
+            short=packed.short,
+            short_counts=short_counts,
         )
 
     def due(self, nbrs: Neighbours, pos, h):

@@ -75,6 +75,26 @@ class Simulation:
         return self.builder.allocate(state.pos, state.h)
 
 
+def _check_support(cfg: Config, h) -> None:
+    """One-line ConfigError when a start's widest kernel support (λ h with the cohesion
+    option) reaches half the box: the minimum image would miss pairs there. During a run the
+    same limit stops the run (``errors.SUPPORT``)."""
+    lam = float(cfg.cohesion_range)
+    widest = lam * float(jnp.max(h))
+    if widest >= 0.5 * cfg.box:
+        name = "cohesion_range h" if cfg.use_cohesion else "h"
+        fix = (
+            ", a smaller n_ngb or a smaller cohesion_range"
+            if cfg.use_cohesion
+            else (" or a smaller n_ngb")
+        )
+        raise ConfigError(
+            f"invalid start: the widest kernel support ({name} = {widest:.3g}, in the least "
+            f"dense particles) reaches half the box ({0.5 * cfg.box:g}), where the minimum "
+            f"image misses pairs; use more particles{fix}"
+        )
+
+
 def setup(cfg: Config, pos, mass, *, vel=None, u=None, T=None, ids=None, dtype=None):
     """Initial state, neighbours and a :class:`Simulation` for particles at ``pos``.
 
@@ -97,6 +117,7 @@ def setup(cfg: Config, pos, mass, *, vel=None, u=None, T=None, ids=None, dtype=N
     params = cfg.params(dtype)
     mass = jnp.broadcast_to(jnp.asarray(mass, dtype), (n,))
     spec, nbrs, dens = initial_density(cfg, pos, mass, params)
+    _check_support(cfg, dens.h)
     if u is None:
         if T is None:
             raise ConfigError("setup needs either u or T (scalar or one per particle)")

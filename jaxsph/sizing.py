@@ -34,6 +34,14 @@ def _plan(cfg: Config, nbrs: Neighbours, multiplier: float):
     return plan_blocks(np.asarray(nbrs.counts), cfg.neighbour_blocks, multiplier)
 
 
+def _plan_short(cfg: Config, spec: NeighbourSpec, nbrs: Neighbours, multiplier: float):
+    """The short list's (k_max, blocks) of a split spec from ``nbrs.short_counts``, else
+    the spec's own (unused) values."""
+    if not spec.split:
+        return spec.short_k_max, spec.short_blocks
+    return plan_blocks(np.asarray(nbrs.short_counts), cfg.neighbour_blocks, multiplier)
+
+
 def _fit_neighbours(cfg: Config, pos, h, spec: NeighbourSpec, big=None):
     """A neighbour list at ``pos`` with h_ref = ``h`` that does not overflow, its row blocks
     planned from its counts (:func:`~jaxsph.neighbours.plan_blocks`).
@@ -48,14 +56,24 @@ def _fit_neighbours(cfg: Config, pos, h, spec: NeighbourSpec, big=None):
             guard_search(cfg, pos, spec)  # one-line ConfigError if it cannot fit
             nbrs = builder.allocate(pos, h)
         k_fit, blocks = _plan(cfg, nbrs, cfg.capacity_multiplier)
+        short_fit = _plan_short(cfg, spec, nbrs, cfg.capacity_multiplier)
         if not bool(nbrs.overflow) and not bool(nbrs.cutoff_short):
-            if (k_fit, blocks) == (spec.k_max, spec.blocks):
+            if (k_fit, blocks, *short_fit) == (
+                spec.k_max,
+                spec.blocks,
+                spec.short_k_max,
+                spec.short_blocks,
+            ):
                 return spec, nbrs
             # re-pack into the planned blocks, same jax-md list
             spec, big = spec.grown(k_max=k_fit, blocks=blocks), nbrs.big
+            spec = spec.grown(short_k_max=short_fit[0], short_blocks=short_fit[1])
             continue
         big = None if bool(nbrs.big.did_buffer_overflow) or bool(nbrs.cutoff_short) else nbrs.big
         spec = spec.grown(k_max=max(k_fit, spec.k_max), blocks=blocks)
+        spec = spec.grown(
+            short_k_max=max(short_fit[0], spec.short_k_max), short_blocks=short_fit[1]
+        )
         if bool(nbrs.cutoff_short):
             spec = _sized_spec(cfg, h, spec.k_max, spec)
         if bool(nbrs.big.did_buffer_overflow):
@@ -96,7 +114,7 @@ def initial_density(cfg: Config, pos, mass, params: Params):
     for _ in range(10):
         spec, nbrs = _fit_neighbours(cfg, pos, reach, spec, big)
         cap = nbrs.h_ref * (1.0 + spec.margin)
-        dens = solve(pos, mass, h0, nbrs.pairs, cap)
+        dens = solve(pos, mass, h0, nbrs.hydro, cap)
         if not bool(jnp.any(dens.h >= cap)) and float(jnp.max(dens.residual)) <= tol:
             break
         reach, big = 1.5 * reach, None
@@ -126,8 +144,17 @@ def grown_spec(cfg: Config, spec: NeighbourSpec, nbrs: Neighbours, state: State)
     allocated (:func:`~jaxsph.neighbours.plan_blocks`); the widest block never narrows."""
     k_fit, blocks = _plan(cfg, nbrs, spec.capacity_multiplier)
     k_max = max(spec.k_max, k_fit)
-    if bool(nbrs.overflow) and (k_max, blocks) == (spec.k_max, spec.blocks):
+    short_k, short_blocks = _plan_short(cfg, spec, nbrs, spec.capacity_multiplier)
+    short_k = max(spec.short_k_max, short_k)
+    unchanged = (k_max, blocks, short_k, short_blocks) == (
+        spec.k_max,
+        spec.blocks,
+        spec.short_k_max,
+        spec.short_blocks,
+    )
+    if bool(nbrs.overflow) and unchanged:
         k_max = math.ceil(spec.k_max * 1.5)
+        short_k = math.ceil(spec.short_k_max * 1.5)
     extra = spec.extra_capacity
     if bool(nbrs.big.did_buffer_overflow):
         extra = max(2 * extra, 16)
@@ -136,7 +163,13 @@ def grown_spec(cfg: Config, spec: NeighbourSpec, nbrs: Neighbours, state: State)
         margin = min(2.0 * margin, 0.5)
         r_list = max(r_list * 1.3, float(jnp.max(state.h)) * (1 + margin) * 1.15 * spec.reach)
     return spec.grown(
-        r_list=r_list, k_max=k_max, margin=margin, extra_capacity=extra, blocks=blocks
+        r_list=r_list,
+        k_max=k_max,
+        margin=margin,
+        extra_capacity=extra,
+        blocks=blocks,
+        short_k_max=short_k,
+        short_blocks=short_blocks,
     )
 
 

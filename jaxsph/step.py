@@ -70,6 +70,8 @@ def _failure(state: State, residual, dt_i, params: Params, cfg: Config):
         (errors.TEMPERATURE, state.T <= 0.0),
         (errors.H_SOLVE, residual > h_tolerance(cfg, state.u.dtype)),
         (errors.TIMESTEP, dt_i < params.dt_min),
+        # a support reaching L/2 would see only the nearest image of a pair (sheet §3)
+        (errors.SUPPORT, float(cfg.cohesion_range) * state.h >= 0.5 * cfg.box),
     ]
     if cfg.fixed_dt:
         checks.append((errors.DT_FORCED, params.dt_max > cfg.dt_overshoot * dt_i))
@@ -140,7 +142,7 @@ def make_static_step(cfg: Config, builder: NeighbourBuilder, *, batched: bool = 
         if cfg.use_conduction:
             u_half = s.u + 0.5 * dt * s.dudt_cond
             T = _predicted_temperature(u_half + 0.5 * dt * s.dudt_cond, s, params, cfg)
-            pairs = carry.nbrs.pairs
+            pairs = carry.nbrs.hydro
             rate = forces.all_conduction(pairs, s.pos, s.mass, s.h, T, s.rho, box, params.kappa)
             new = new._replace(u=u_half + 0.5 * dt * rate, dudt_cond=rate)
         new = new._replace(time=s.time + dt, step=s.step + 1)
@@ -175,7 +177,7 @@ def make_dynamic_step(cfg: Config, builder: NeighbourBuilder, *, batched: bool =
             pos,
             s.mass,
             h_guess,
-            nbrs.pairs,
+            nbrs.hydro,
             box,
             params.n_ngb,
             cfg,
@@ -189,11 +191,12 @@ def make_dynamic_step(cfg: Config, builder: NeighbourBuilder, *, batched: bool =
         nbrs = nbrs._replace(cutoff_short=nbrs.cutoff_short | cap_hit)
 
         coh, terms = None, {}
-        if cfg.use_cohesion:  # the long-range density pass (jaxsph.cohesion)
+        if cfg.use_cohesion:  # the long-range pass on the long list (jaxsph.cohesion)
             coh = cohesion.cohesive_density(
-                pos, s.mass, dens.h, dens.rho, dens.f, nbrs.pairs, box, params.n_ngb, cfg
-            )
-            terms = {"cohesion": (coh.zeta, coh.H)}
+                pos, s.mass, dens.h, dens.rho, dens.f, nbrs.pairs, box, params.n_ngb, cfg,
+                vel=vel_pred, a=params.a,
+            )  # fmt: skip
+            terms = {"cohesion_zeta": coh.zeta}
         rho_coh = None if coh is None else coh.rho
         T = _predicted_temperature(u_pred, s._replace(rho=dens.rho, rho_coh=rho_coh), params, cfg)
         if cfg.use_cohesion:
@@ -202,7 +205,7 @@ def make_dynamic_step(cfg: Config, builder: NeighbourBuilder, *, batched: bool =
             P = eos.pressure(dens.rho, T, params.a, params.b, params.k_B)
             c = eos.sound_speed(dens.rho, T, params.a, params.b, params.k_B)
         rates = forces.all_rates(
-            nbrs.pairs,
+            nbrs.hydro,
             pos,
             vel_pred,
             s.mass,
@@ -218,6 +221,8 @@ def make_dynamic_step(cfg: Config, builder: NeighbourBuilder, *, batched: bool =
             use_conduction=cfg.use_conduction,
             **terms,
         )
+        if coh is not None:
+            rates = cohesion.add_long_range(rates, coh)
         vel = vel_half + 0.5 * dt * rates.acc
         u = u_half + 0.5 * dt * rates.dudt
         if cfg.use_conduction:
@@ -254,12 +259,13 @@ def _initial_cohesion(cfg: Config, state: State, nbrs: Neighbours, params: Param
     """(state with rho_bar and its EOS, the pair pass's cohesion terms, thermal P) at t = 0."""
     s = state
     coh = cohesion.cohesive_density(
-        s.pos, s.mass, s.h, s.rho, s.f, nbrs.pairs, cfg.box, params.n_ngb, cfg
-    )
+        s.pos, s.mass, s.h, s.rho, s.f, nbrs.pairs, cfg.box, params.n_ngb, cfg,
+        vel=s.vel, a=params.a,
+    )  # fmt: skip
     u = s.u + params.a * (s.rho - coh.rho) if s.rho_coh is None else s.u
     state = refresh_eos(s._replace(u=u, rho_coh=coh.rho), params)
     P = eos.thermal_pressure(state.rho, state.T, params.b, params.k_B)
-    return state, {"cohesion": (coh.zeta, coh.H)}, P
+    return state, coh, P
 
 
 @functools.partial(jax.jit, static_argnames="cfg")
@@ -269,19 +275,20 @@ def initial_rates(cfg: Config, state: State, nbrs: Neighbours, params: Params) -
     With the cohesion option rho_bar is summed here; a state without it (fresh from ``setup``,
     u = k T - a rho) is converted at fixed T, u <- u + a (rho - rho_bar)
     (:mod:`jaxsph.cohesion`)."""
-    terms, P = {}, state.P
+    terms, P, coh = {}, state.P, None
     if cfg.use_cohesion:
-        state, terms, P = _initial_cohesion(cfg, state, nbrs, params)
+        state, coh, P = _initial_cohesion(cfg, state, nbrs, params)
+        terms = {"cohesion_zeta": coh.zeta}
     if cfg.fixed_particles:
         if cfg.use_conduction:
             s = state
             rate = forces.all_conduction(
-                nbrs.pairs, s.pos, s.mass, s.h, s.T, s.rho, cfg.box, params.kappa
+                nbrs.hydro, s.pos, s.mass, s.h, s.T, s.rho, cfg.box, params.kappa
             )
             state = state._replace(dudt_cond=rate)
     else:
         r = forces.all_rates(
-            nbrs.pairs,
+            nbrs.hydro,
             state.pos,
             state.vel,
             state.mass,
@@ -297,6 +304,8 @@ def initial_rates(cfg: Config, state: State, nbrs: Neighbours, params: Params) -
             use_conduction=cfg.use_conduction,
             **terms,
         )
+        if coh is not None:
+            r = cohesion.add_long_range(r, coh)
         state = state._replace(
             acc=r.acc, dudt=r.dudt, dudt_cond=r.dudt_cond, vsig=r.vsig, drho_dt=r.drho_dt
         )

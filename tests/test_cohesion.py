@@ -14,6 +14,7 @@ import pytest
 from jaxsph import cohesion, eos, forces, integrate, sizing
 from jaxsph.config import Config, ConfigError
 from jaxsph.ensemble import Ensemble, ensemble_params
+from jaxsph.neighbours import minimum_image
 from jaxsph.scenes.lattice import lattice
 from jaxsph.state import internal_energy_total, kinetic_energy
 
@@ -89,6 +90,48 @@ def test_default_compiles_no_cohesion_pass_and_keeps_its_pytree():
     assert hash(Config(dim=2)) == hash(Config(dim=2, cohesion_range=1.0))
 
 
+def _listed(pairs, n):
+    """[N, N] bool: the pairs (i, j) a PairList holds."""
+    idx, mask = (np.asarray(a) for a in pairs.padded())
+    out = np.zeros((n, n), bool)
+    rows = np.broadcast_to(np.arange(n)[:, None], idx.shape)
+    out[rows[mask], idx[mask]] = True
+    return out
+
+
+def test_short_list_for_the_hydro_passes():
+    """With λ = 2 the h solve and the hydro pass use a short list of support h, the long-range
+    pass the long one: after 100 steps with re-compactions each list holds every pair within
+    its support (all-pairs search), the short one about 1/λ^d as many pairs (measured 0.237
+    of the long list's in 2D, against (1.1 h + s_c)^2 / (2.2 h + s_c)^2 ~ 0.26), and the rates
+    on it equal those of a hydro pass over the long list to rounding (pairs beyond h add
+    exactly zero)."""
+    sim, carry = _system(2.0)
+    assert sim.spec.split
+    carry = jax.jit(lambda c: sim.run_steps(c, sim.cfg.params(), 100))(carry)
+    nbrs, s = carry.nbrs, carry.state
+    assert int(nbrs.n_compactions) + int(nbrs.n_rebuilds) >= 2
+    assert not bool(integrate.neighbour_trouble(nbrs))
+    pos, h, n = np.asarray(s.pos), np.asarray(s.h), sim.n
+    d = np.asarray(minimum_image(pos[:, None, :] - pos[None, :, :], sim.cfg.box))
+    r = np.sqrt(np.sum(d**2, axis=2))
+    hij = np.maximum(h[:, None], h[None, :])
+    other = ~np.eye(n, dtype=bool)
+    short, long = _listed(nbrs.short, n), _listed(nbrs.pairs, n)
+    assert not np.any((r < hij) & other & ~short)  # no pair within h missing
+    assert not np.any((r < 2.0 * hij) & other & ~long)  # nor within λ h
+    assert not np.any(short & ~long)
+    ratio = short.sum() / long.sum()
+    print(f"short/long listed pairs {ratio:.3f}, steps {int(s.step)}")
+    assert ratio < 0.4
+    # the rates: short list (the engine) against one long list for every pass
+    p = sim.cfg.params()
+    a = integrate.initial_rates(sim.cfg, s, nbrs, p)
+    b = integrate.initial_rates(sim.cfg, s, nbrs._replace(short=None, short_counts=None), p)
+    for x, y in ((a.acc, b.acc), (a.dudt, b.dudt), (a.drho_dt, b.drho_dt), (a.vsig, b.vsig)):
+        assert float(jnp.max(jnp.abs(x - y))) < 1e-12 * float(jnp.max(jnp.abs(y)))
+
+
 def test_split_at_lambda_one_is_the_papers_model():
     """The cohesion terms with H = h (λ = 1: rho_bar = rho, zeta = f - 1) and the thermal
     pressure give the accelerations and du/dt of the paper's P = P_th - a rho^2 (Eqs. 6, 8,
@@ -97,8 +140,9 @@ def test_split_at_lambda_one_is_the_papers_model():
     cfg, s = sim.cfg, carry.state
     p = cfg.params()
     coh = cohesion.cohesive_density(
-        s.pos, s.mass, s.h, s.rho, s.f, carry.nbrs.pairs, cfg.box, p.n_ngb, cfg
-    )
+        s.pos, s.mass, s.h, s.rho, s.f, carry.nbrs.pairs, cfg.box, p.n_ngb, cfg,
+        vel=s.vel, a=p.a,
+    )  # fmt: skip
     np.testing.assert_allclose(coh.rho, s.rho, rtol=1e-14)
     np.testing.assert_allclose(coh.zeta, s.f - 1.0, rtol=1e-12, atol=1e-14)
     T = s.T * (1.0 + 0.2 * jnp.sin(20.0 * s.pos[:, 0]))  # conduction works too
@@ -106,7 +150,8 @@ def test_split_at_lambda_one_is_the_papers_model():
     P_th, c = cohesion.force_eos(s.rho, T, p)
     args = (carry.nbrs.pairs, s.pos, s.vel, s.mass, s.h, s.rho, s.f, T)
     terms = {"use_viscosity": True, "use_conduction": True}
-    split = forces.all_rates(*args, P_th, c, cfg.box, p, **terms, cohesion=(coh.zeta, coh.H))
+    split = forces.all_rates(*args, P_th, c, cfg.box, p, **terms, cohesion_zeta=coh.zeta)
+    split = cohesion.add_long_range(split, coh)
     paper = forces.all_rates(*args, P, c, cfg.box, p, **terms)
     for x, y in ((split.acc, paper.acc), (split.dudt, paper.dudt)):
         assert float(jnp.max(jnp.abs(x - y))) < 1e-12 * float(jnp.max(jnp.abs(y)))
@@ -191,3 +236,28 @@ def test_validate_refuses_a_short_range_or_too_long_a_support():
     with pytest.raises(ConfigError, match="cohesion_range"):
         Config(dim=2, n_ngb=30, cohesion_range=4.0).validate(400)
     Config(dim=2, n_ngb=30, cohesion_range=2.0).validate(3000)
+
+
+def test_a_support_beyond_half_the_box_is_refused_and_stops_a_run():
+    """The minimum image sees one image of a pair: a support λ h >= L/2 would drop pairs.
+
+    A 2D liquid slab in its vapour at T0 = 0.8 (N = 1000, N_ngb = 30): the widest vapour h
+    is 0.271 L (measured), so λ = 1.5 passes (0.407 L < L/2) and λ = 2 is refused at set-up
+    with one line; a run whose h reaches L/2 / λ stops (errors.SUPPORT) naming the particle."""
+    from jaxsph import errors, step
+    from jaxsph.api import setup_scene
+
+    kw = dict(dim=2, n=1000, rho_liq=1.4573, rho_vap=0.0717)
+    with pytest.raises(ConfigError, match="reaches half the box"):
+        setup_scene("slab", cohesion_range=2.0, **kw)
+    sim, carry = setup_scene("slab", cohesion_range=1.5, **kw)
+    s, p = carry.state, sim.cfg.params()
+    widest = 1.5 * float(jnp.max(s.h))
+    print(f"widest support 1.5 h = {widest:.3f} L")
+    assert 0.3 < widest < 0.5
+    zero = jnp.zeros_like(s.u)
+    code, bad = step._failure(s, zero, jnp.ones_like(s.u), p, sim.cfg)
+    assert int(code) == 0
+    grown = s._replace(h=s.h.at[7].set(0.34 * sim.cfg.box))
+    code, bad = step._failure(grown, zero, jnp.ones_like(s.u), p, sim.cfg)
+    assert int(code) == errors.SUPPORT and np.flatnonzero(np.asarray(bad)).tolist() == [7]

@@ -126,7 +126,7 @@ def _system(dim):
 
 def _solve(cfg, sim, carry, pos, h0, linearised=False):
     return density.solve_h(
-        pos, carry.state.mass, h0, carry.nbrs.pairs, cfg.box, cfg.params().n_ngb, cfg,
+        pos, carry.state.mass, h0, carry.nbrs.hydro, cfg.box, cfg.params().n_ngb, cfg,
         carry.nbrs.h_ref * (1.0 + sim.spec.margin), cfg.h_init_iters, cfg.h_extra_iters,
         linearised=linearised,
     )  # fmt: skip
@@ -240,24 +240,27 @@ def test_cohesive_force_is_minus_energy_gradient(dim):
         s.pos, h, slope, C, s.mass, eps, eps_coh, cfg.box, cfg.n_ngb, cfg.a, cfg.b, cfg.k_B
     )
     coh = cohesion.cohesive_density(
-        s.pos, s.mass, dens.h, dens.rho, dens.f, carry.nbrs.pairs, cfg.box, p.n_ngb, cfg
-    )
+        s.pos, s.mass, dens.h, dens.rho, dens.f, carry.nbrs.pairs, cfg.box, p.n_ngb, cfg,
+        vel=s.vel, a=p.a,
+    )  # fmt: skip
     # the engine's rho_bar is this test's (U = sum m (k T - a rho_bar) at this point)
     E = float(jnp.sum(s.mass * (cfg.k_B * s.T - cfg.a * coh.rho)))
     assert abs(float(U) - E) < 1e-13 * abs(E)
     T = C * dens.rho / (1.0 - cfg.b * dens.rho)
     P, c = cohesion.force_eos(dens.rho, T, p)
-    r = forces.all_rates(
-        carry.nbrs.pairs, s.pos, s.vel, s.mass, dens.h, dens.rho, dens.f, T, P, c, cfg.box, p,
-        use_viscosity=False, use_conduction=False, cohesion=(coh.zeta, coh.H),
-    )  # fmt: skip
+    hydro = carry.nbrs.hydro  # the short list (support h); the long one is carry.nbrs.pairs
+    assert carry.nbrs.short is not None
+    r = cohesion.add_long_range(forces.all_rates(
+        hydro, s.pos, s.vel, s.mass, dens.h, dens.rho, dens.f, T, P, c, cfg.box, p,
+        use_viscosity=False, use_conduction=False, cohesion_zeta=coh.zeta,
+    ), coh)  # fmt: skip
     err = _rel_error(s.mass, r.acc, grad_u)
     err_setup = _rel_error(s.mass, s.acc, grad_u)
     # without the zeta terms (H's dependence on h(x)) the force is not the gradient
-    r0 = forces.all_rates(
-        carry.nbrs.pairs, s.pos, s.vel, s.mass, dens.h, dens.rho, dens.f, T, P, c, cfg.box, p,
-        use_viscosity=False, use_conduction=False, cohesion=(0.0 * coh.zeta, coh.H),
-    )  # fmt: skip
+    r0 = cohesion.add_long_range(forces.all_rates(
+        hydro, s.pos, s.vel, s.mass, dens.h, dens.rho, dens.f, T, P, c, cfg.box, p,
+        use_viscosity=False, use_conduction=False, cohesion_zeta=0.0 * coh.zeta,
+    ), coh)  # fmt: skip
     err_no_zeta = _rel_error(s.mass, r0.acc, grad_u)
     print(f"dim={dim}: cohesive force error {err:.3g} (set-up {err_setup:.3g}, "
           f"without zeta {err_no_zeta:.3g})")  # fmt: skip
