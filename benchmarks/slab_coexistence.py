@@ -76,7 +76,11 @@ def measure(outdir: Path) -> dict[str, list]:
         if labels0 is None:
             labels0 = liq
         row = {"time": float(s.time)}
-        row.update(slab.series_row(s.pos, s.rho, s.T, s.P, s.h, s.mass, s.box, s.parameters))
+        row.update(
+            slab.series_row(
+                s.pos, s.rho, s.T, s.P, s.h, s.mass, s.box, s.parameters, rho_coh=s.rho_coh
+            )
+        )
         row["n_to_liq"] = int(np.count_nonzero(liq & ~labels0))
         row["n_to_vap"] = int(np.count_nonzero(~liq & labels0))
         rows.append(row)

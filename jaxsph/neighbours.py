@@ -123,28 +123,17 @@ class NeighbourSpec:
         """The compact list's skin (``compact_skin``, or ``skin`` with one level)."""
         return self.skin if self.compact_skin is None else self.compact_skin
 
-    def grown(
-        self,
-        *,
-        r_list=None,
-        k_max=None,
-        margin=None,
-        extra_capacity=None,
-        blocks=None,
-        short_k_max=None,
-        short_blocks=None,
-    ):
-        """A larger spec after an overflow (fields left None keep their value)."""
-        given = dict(
-            r_list=r_list,
-            k_max=k_max,
-            margin=margin,
-            extra_capacity=extra_capacity,
-            blocks=blocks,
-            short_k_max=short_k_max,
-            short_blocks=short_blocks,
-        )
-        return dataclasses.replace(self, **{k: v for k, v in given.items() if v is not None})
+    #: The fields :meth:`grown` may change.
+    GROWABLE = ("r_list", "k_max", "margin", "extra_capacity", "blocks")
+    GROWABLE += ("short_k_max", "short_blocks")
+
+    def grown(self, **changes) -> NeighbourSpec:
+        """A larger spec after an overflow: the :data:`GROWABLE` fields given (None keeps a
+        field's value)."""
+        unknown = set(changes) - set(self.GROWABLE)
+        if unknown:
+            raise TypeError(f"grown() cannot change {sorted(unknown)}")
+        return dataclasses.replace(self, **{k: v for k, v in changes.items() if v is not None})
 
     def layout(self, n: int) -> tuple[tuple[int, int], ...]:
         """(rows, width) of every block for ``n`` particles, the widest last."""

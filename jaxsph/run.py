@@ -294,6 +294,7 @@ def write_output(ctx: _Context, index: int, sim: Simulation, carry: Carry) -> No
         box=cfg.box,
         dim=cfg.dim,
         parameters=snapshot_parameters(ctx.scene, ctx.params),
+        rho_coh=s.rho_coh,
     )
     diag = report.diagnostics(s.pos, s.vel, s.mass, s.u, s.rho, s.T, cfg.box, cfg.b)
     row = {"time": float(s.time), "step": int(s.step), "dt": float(s.dt)}
@@ -301,7 +302,9 @@ def write_output(ctx: _Context, index: int, sim: Simulation, carry: Carry) -> No
     row["n_flagged"] = int(carry.status.count)
     extra = registry.get_scene(ctx.scene).series
     if extra is not None:
-        row.update(extra[1](s.pos, s.rho, s.T, s.P, s.h, s.mass, cfg.box, ctx.params))
+        row.update(
+            extra[1](s.pos, s.rho, s.T, s.P, s.h, s.mass, cfg.box, ctx.params, rho_coh=s.rho_coh)
+        )
     ctx.series.append(row)
     save_checkpoint(
         ctx.outdir / CHECKPOINT_NAME,

@@ -70,7 +70,7 @@ def _failure(state: State, residual, dt_i, params: Params, cfg: Config):
         (errors.TEMPERATURE, state.T <= 0.0),
         (errors.H_SOLVE, residual > h_tolerance(cfg, state.u.dtype)),
         (errors.TIMESTEP, dt_i < params.dt_min),
-        # a support reaching L/2 would see only the nearest image of a pair (sheet §3)
+        # a support reaching L/2 would see only the nearest image of a pair
         (errors.SUPPORT, float(cfg.cohesion_range) * state.h >= 0.5 * cfg.box),
     ]
     if cfg.fixed_dt:

@@ -142,6 +142,14 @@ def test_round_trip(tmp_path, rng, dim, dtype):
     assert snap.parameters["eos.a"] == 2.0
 
 
+def test_cohesive_density_is_optional(tmp_path, rng):
+    fields = _fields(rng, 9, 2, np.float64)
+    assert read_snapshot(_write(tmp_path / "snapshot_0000.hdf5", fields, 2)).rho_coh is None
+    rho_bar = rng.random(9)
+    snap = read_snapshot(_write(tmp_path / "snapshot_0001.hdf5", fields, 2, rho_coh=rho_bar))
+    np.testing.assert_array_equal(snap.rho_coh, rho_bar)
+
+
 def test_2d_is_padded_with_zero_z_and_jax_inputs_accepted(tmp_path, rng):
     fields = {k: jnp.asarray(v) for k, v in _fields(rng, 6, 2, np.float64).items()}
     path = _write(tmp_path / "s.hdf5", fields, 2)

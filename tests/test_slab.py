@@ -77,6 +77,21 @@ def test_bulk_phases_of_a_constructed_slab():
     assert b["phi_liq"] == pytest.approx(width, abs=5e-3)
 
 
+def test_bulk_chemical_potential_with_the_cohesive_density():
+    """With the cohesion option's rho_bar the cohesive part of g is -2 a rho_bar: rho_bar = rho
+    gives the paper's g exactly, rho_bar = rho - 0.01 raises mu by 2 a 0.01 = 0.04 in both
+    phases (the medians of a constant shift), and rho_coh_* report the bulk rho_bar."""
+    pos, rho, T, P, h, mass = _tanh_slab(width=0.003)
+    plain = bulk_phases(pos, rho, T, P, h, mass)
+    same = bulk_phases(pos, rho, T, P, h, mass, rho_coh=rho)
+    low = bulk_phases(pos, rho, T, P, h, mass, rho_coh=rho - 0.01)
+    assert math.isnan(plain["rho_coh_liq"]) and math.isnan(plain["rho_coh_vap"])
+    for ph in ("liq", "vap"):
+        assert same[f"mu_{ph}"] == pytest.approx(plain[f"mu_{ph}"], abs=1e-12)
+        assert low[f"mu_{ph}"] - plain[f"mu_{ph}"] == pytest.approx(0.04, abs=1e-12)
+        assert same[f"rho_coh_{ph}"] == plain[f"rho_{ph}"]
+
+
 def test_bulk_cut_is_capped_to_keep_a_core():
     pos, rho, T, P, h, mass = _tanh_slab()
     b = bulk_phases(pos, rho, T, P, 10.0 * h, mass)  # 2 h would exceed every half-width

@@ -170,6 +170,7 @@ def bulk_phases(
     a=2.0,
     b=0.5,
     k_B=1.0,
+    rho_coh=None,
 ):
     """Bulk liquid and vapour of a liquid slab in its vapour, away from both interfaces.
 
@@ -184,6 +185,10 @@ def bulk_phases(
       stays (a vapour h ~ 0.15 - 0.2 in the small 2D and 3D slabs would otherwise leave none).
     - `n_bins`: bins of the profile that locates the interfaces (:func:`slab_interfaces`).
     - `a, b, k_B`: the vdW constants.
+    - `rho_coh`: [N] the long-range density rho_bar of the cohesion option
+      (:mod:`jaxsph.cohesion`), or None (the paper's model). With it the chemical potential
+      takes its cohesive part from rho_bar, g(rho_i, T_i) + 2 a (rho_i - rho_bar_i) (the
+      -2 a rho of g is the cohesive part), as ``P`` does in the engine.
 
     **Returns:** a dict of floats (NaN for an empty bulk, and for everything but the liquid
     fraction when no slab is found):
@@ -193,8 +198,8 @@ def bulk_phases(
       fraction between the interfaces;
     - per phase (``liq``, ``vap``): ``n_bulk_*`` (count), ``rho_*`` (median density, sheet
       §9), ``T_*`` (mean temperature), ``P_*`` (median pressure), ``mu_*`` (median of
-      g(rho_i, T_i), the vdW chemical potential per unit mass, sheet §6) and ``cut_*`` (the
-      distance cut used).
+      g(rho_i, T_i), the vdW chemical potential per unit mass, sheet §6), ``rho_coh_*``
+      (median rho_bar; NaN without ``rho_coh``) and ``cut_*`` (the distance cut used).
     """
     pos = np.asarray(pos, dtype=np.float64)
     rho, T, P, h, mass = (np.asarray(v, dtype=np.float64) for v in (rho, T, P, h, mass))
@@ -205,7 +210,9 @@ def bulk_phases(
     x_rise, x_fall = slab_interfaces(x, rho, box, rho_t, n_bins, dim)
     out.update(x_rise=x_rise, x_fall=x_fall)
     names = ("phi_liq", "x_liq_slab") + tuple(
-        f"{q}_{ph}" for ph in ("liq", "vap") for q in ("n_bulk", "rho", "T", "P", "mu", "cut")
+        f"{q}_{ph}"
+        for ph in ("liq", "vap")
+        for q in ("n_bulk", "rho", "T", "P", "mu", "rho_coh", "cut")
     )
     if not math.isfinite(x_rise):
         return {**out, **dict.fromkeys(names, math.nan)}
@@ -215,6 +222,10 @@ def bulk_phases(
     out["phi_liq"] = width / box
     out["x_liq_slab"] = float(np.sum(mass[inside]) / total)
     mu = gibbs(rho, T, a, b, k_B)
+    coh = np.full_like(rho, np.nan)
+    if rho_coh is not None:
+        coh = np.asarray(rho_coh, dtype=np.float64)
+        mu = mu + 2.0 * a * (rho - coh)
     for ph, region, half in (("liq", inside, 0.5 * width), ("vap", ~inside, 0.5 * (box - width))):
         h_med = float(np.median(h[region])) if np.any(region) else 0.0
         cut = min(margin * h_med, (1.0 - core) * half)
@@ -226,6 +237,7 @@ def bulk_phases(
             ("T", T, np.mean),
             ("P", P, np.median),
             ("mu", mu, np.median),
+            ("rho_coh", coh, np.median),
         ):
             out[f"{key}_{ph}"] = _masked_stat(fn, values, bulk)
     return out

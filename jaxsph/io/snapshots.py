@@ -34,6 +34,8 @@ SCALAR_FIELDS = {
     "P": "Pressure",
 }
 VECTOR_FIELDS = {"pos": "Coordinates", "vel": "Velocities"}
+# Optional per-particle fields: written when given, None when a file lacks them.
+OPTIONAL_FIELDS = {"rho_coh": "CohesiveDensity"}
 
 HEADER_ATTRS = (
     "NumPart_ThisFile",
@@ -72,6 +74,7 @@ class Snapshot:
     box: float
     dim: int
     parameters: dict[str, Any]
+    rho_coh: np.ndarray | None = None
 
     @property
     def n(self) -> int:
@@ -237,6 +240,7 @@ def write_snapshot(
     dim: int,
     parameters: Mapping[str, Any],
     double: bool | None = None,
+    rho_coh=None,
 ) -> Path:
     """Write one Gadget-style HDF5 snapshot, atomically.
 
@@ -251,6 +255,8 @@ def write_snapshot(
       stored as the string "none", bools as numpy bools, sequences as arrays. `BoxSize` is
       added (a copy of the header's, for pynbody).
     - `double`: store floats as float64; by default, when `pos` is float64.
+    - `rho_coh`: [N] the long-range density rho_bar of the cohesion option
+      (``CohesiveDensity``), or None (not written).
 
     Inputs may be numpy or JAX arrays.
 
@@ -274,6 +280,8 @@ def write_snapshot(
     fields = {"mass": mass, "u": u, "rho": rho, "h": h, "T": T, "P": P}
     for field, value in fields.items():
         datasets[SCALAR_FIELDS[field]] = _per_particle(field, value, n, dtype)
+    if rho_coh is not None:
+        datasets[OPTIONAL_FIELDS["rho_coh"]] = _per_particle("rho_coh", rho_coh, n, dtype)
 
     path = Path(path)
     with atomic_path(path) as tmp:
@@ -326,6 +334,9 @@ def _read_contents(f: h5py.File, path: Path) -> Snapshot:
     data = {field: gas[name][()] for field, name in SCALAR_FIELDS.items()}
     for field, name in VECTOR_FIELDS.items():
         data[field] = gas[name][()][:, :dim]
+    for field, name in OPTIONAL_FIELDS.items():
+        if isinstance(gas.get(name), h5py.Dataset):
+            data[field] = gas[name][()]
     wrong = [k for k, v in data.items() if v.shape[0] != n]
     if dim not in (1, 2, 3) or wrong:
         raise SnapshotError(

@@ -44,6 +44,8 @@ SERIES_COLUMNS = (
     "bulk_P_vap",
     "bulk_mu_liq",
     "bulk_mu_vap",
+    "bulk_rho_coh_liq",
+    "bulk_rho_coh_vap",
     "bulk_n_liq",
     "bulk_n_vap",
     "x_liq",
@@ -135,8 +137,13 @@ def build(name: str, params: dict[str, Any]) -> SceneSetup:
     )
 
 
-def series_row(pos, rho, T, P, h, mass, box, params: dict[str, Any]) -> dict[str, float]:
+def series_row(
+    pos, rho, T, P, h, mass, box, params: dict[str, Any], rho_coh=None
+) -> dict[str, float]:
     """The :data:`SERIES_COLUMNS` of one output (bulk phases away from the interfaces).
+
+    ``rho_coh``: the cohesion option's long-range density rho_bar (None: the paper's model);
+    then mu uses it and ``bulk_rho_coh_*`` are its bulk medians (NaN without it).
 
     :func:`jaxsph.analysis.phases.bulk_phases` with the threshold rho_c = 1/(3b) (sheet §9)
     and the cut ``bulk_margin`` support radii; ``x_liq`` is the mass fraction with
@@ -148,11 +155,12 @@ def series_row(pos, rho, T, P, h, mass, box, params: dict[str, Any]) -> dict[str
     a, b, k_B = (float(params.get(k, d)) for k, d in (("a", 2.0), ("b", 0.5), ("k_B", 1.0)))
     margin = float(params.get("bulk_margin", 2.0))
     bulk = bulk_phases(
-        pos, rho, T, P, h, mass, box, rho_t=1.0 / (3.0 * b), margin=margin, a=a, b=b, k_B=k_B
-    )
+        pos, rho, T, P, h, mass, box, rho_t=1.0 / (3.0 * b), margin=margin, a=a, b=b, k_B=k_B,
+        rho_coh=rho_coh,
+    )  # fmt: skip
     row = {
         f"bulk_{q}_{ph}": bulk[f"{q}_{ph}"]
-        for q in ("rho", "T", "P", "mu")
+        for q in ("rho", "T", "P", "mu", "rho_coh")
         for ph in ("liq", "vap")
     }
     row.update({f"bulk_n_{ph}": bulk[f"n_bulk_{ph}"] for ph in ("liq", "vap")})
