@@ -86,6 +86,9 @@ class Config:
       fraction of the converged mean h, in (0, ``skin``]; it is re-compacted from the standing
       jax-md list (one gather) whenever two particles may have closed this gap. None: one
       level, the compact list keeps the jax-md skin and every refresh is a jax-md rebuild.
+      With the cohesion option the skin is λ^d times this (at most ``skin``): a compaction
+      of its long list costs about λ^d times more, the skin's extra pairs relatively less
+      (measured 2.2x per step in 2D with λ = 2, 1.5x in 3D with λ = 1.5, liquid slabs).
       See :mod:`jaxsph.neighbours`.
     - ``capacity_multiplier`` (1.15): neighbour capacity over the measured maximum.
     - ``neighbour_blocks`` (3): at most this many row blocks of different widths in the

@@ -125,10 +125,12 @@ def initial_density(cfg: Config, pos, mass, params: Params):
 
 
 def _with_compact_skin(cfg: Config, spec: NeighbourSpec, h) -> NeighbourSpec:
-    """``spec`` with the compact skin ``cfg.compact_skin`` mean(``h``) (at most its skin)."""
+    """``spec`` with the compact skin ``cfg.compact_skin`` mean(``h``), times λ^d with the
+    cohesion option (at most its skin; ``Config`` docstring)."""
     if cfg.compact_skin is None:
         return spec
-    skin = min(cfg.compact_skin * float(np.mean(np.asarray(h))), spec.skin)
+    scale = float(cfg.cohesion_range) ** cfg.dim
+    skin = min(cfg.compact_skin * scale * float(np.mean(np.asarray(h))), spec.skin)
     return dataclasses.replace(spec, compact_skin=skin)
 
 

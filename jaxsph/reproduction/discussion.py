@@ -30,8 +30,8 @@ _SPLIT_REASON = (
     "vapour 0.078 and 0.118 from the two starts, no particle crossing). With the cohesion "
     "split (`cohesion_range = 2`, Nugent & Posch 2000) mass crosses the interface and both "
     "starts converge on the binodal from either side (2D N = 2000, t = 4: vapour 0.0766 "
-    "from the frozen start, 0.0675 from the Maxwell start, binodal 0.0717; README, Phase "
-    "coexistence)"
+    "from the frozen start, 0.0675 from the Maxwell start, binodal 0.0717; 3D N = 6000 with "
+    "`cohesion_range = 1.5`, t = 5: 0.0786 and 0.0694; README, Phase coexistence)"
 )
 
 #: Why a quantity can differ at a reduced scale (keyed by a fragment of the row's name).
