@@ -88,7 +88,7 @@ class Config:
       level, the compact list keeps the jax-md skin and every refresh is a jax-md rebuild.
       With the cohesion option the skin is λ^d times this (at most ``skin``): a compaction
       of its long list costs about λ^d times more, the skin's extra pairs relatively less
-      (measured 2.2x per step in 2D with λ = 2, 1.5x in 3D with λ = 1.5, liquid slabs).
+      (liquid slabs, per step: 1.37x in 2D with λ = 2, 1.03x in 3D with λ = 1.5).
       See :mod:`jaxsph.neighbours`.
     - ``capacity_multiplier`` (1.15): neighbour capacity over the measured maximum.
     - ``neighbour_blocks`` (3): at most this many row blocks of different widths in the
