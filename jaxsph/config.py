@@ -37,6 +37,9 @@ class Params(NamedTuple):
     eta_cond: jnp.ndarray
     dt_max: jnp.ndarray
     dt_min: jnp.ndarray
+    thermostat_tau: jnp.ndarray
+    quench_from: jnp.ndarray
+    quench_time: jnp.ndarray
 
 
 @dataclasses.dataclass(frozen=True)
@@ -53,6 +56,15 @@ class Config:
     - ``a``, ``b``, ``k_B``: van der Waals constants (2, 0.5, 1; Eq. 11).
     - ``T0``: thermostat target temperature (0.8).
     - ``thermostat``: apply the scaling thermostat of Eq. 14 at every sync point (False).
+    - ``thermostat_tau``: Berendsen relaxation time τ_T of the thermostat (None: the paper's
+      scaling thermostat; 0 is the same). Per step λ² = 1 + min(Δt/τ_T, 1)(T0/T_bar - 1), so
+      τ_T ≤ Δt is Eq. 14 to rounding (:mod:`jaxsph.thermostat`).
+    - ``quench_from``, ``quench_time``, ``quench_exponential``: a finite quench, the target
+      T0(t) going from ``quench_from`` T_s (None: no schedule, the constant T0) to ``T0`` over
+      τ_q = ``quench_time`` (> 0 with a schedule), linearly (T0 reached at t = τ_q) or, with
+      ``quench_exponential``, as T0 + (T_s - T0) exp(-t/τ_q). Start the fluid at T_s.
+      τ_T, T_s and τ_q are leaves of :class:`Params` (differentiable); without a schedule or
+      τ_T nothing of them is compiled.
     - ``fixed_particles``: hold particles at rest (static conduction test): no momentum
       equation, no drift, no neighbour rebuild (False).
     - ``bias_correction``: Dehnen & Aly self-contribution correction (sheet §2); None means on
@@ -110,6 +122,10 @@ class Config:
     k_B: float = 1.0
     T0: float = 0.8
     thermostat: bool = False
+    thermostat_tau: float | None = None
+    quench_from: float | None = None
+    quench_time: float = 0.0
+    quench_exponential: bool = False
     conduction: bool = True
     viscosity: bool = True
     fixed_particles: bool = False
@@ -155,13 +171,25 @@ class Config:
         return float(self.cohesion_range) != 1.0
 
     @property
+    def use_berendsen(self) -> bool:
+        """Static: is the Berendsen relaxation compiled (thermostat on, τ_T set and > 0)."""
+        return self.thermostat and self.thermostat_tau is not None and self.thermostat_tau != 0
+
+    @property
+    def use_quench(self) -> bool:
+        """Static: is the target schedule T0(t) compiled (thermostat on, ``quench_from`` set)."""
+        return self.thermostat and self.quench_from is not None
+
+    @property
     def use_viscosity(self) -> bool:
         return self.viscosity and float(self.alpha) != 0.0
 
     def params(self, dtype=jnp.float64) -> Params:
         """The numeric parameters as a differentiable pytree."""
-        names = Params._fields
-        return Params(*(jnp.asarray(getattr(self, k), dtype=dtype) for k in names))
+        unset = {"thermostat_tau": 0.0, "quench_from": self.T0}  # None: not compiled
+        values = {k: getattr(self, k) for k in Params._fields}
+        values.update({k: v for k, v in unset.items() if values[k] is None})
+        return Params(*(jnp.asarray(values[k], dtype=dtype) for k in Params._fields))
 
     def validate(self, n: int | None = None) -> Config:
         """Reject invalid values with a one-line :class:`ConfigError`; return self."""
@@ -189,6 +217,17 @@ class Config:
         _check(self.k_B > 0, "k_B", self.k_B, "> 0")
         _check(self.T0 > 0, "T0", self.T0, "> 0")
         _check(self.cohesion_range >= 1, "cohesion_range", self.cohesion_range, ">= 1")
+        tau = self.thermostat_tau
+        _check(tau is None or tau >= 0, "thermostat_tau", tau, "None or >= 0")
+        T_s = self.quench_from
+        _check(T_s is None or T_s > 0, "quench_from", T_s, "None or > 0")
+        _check(
+            T_s is None or self.quench_time > 0,
+            "quench_time",
+            self.quench_time,
+            "> 0 when quench_from is set",
+        )
+        _check(self.quench_time >= 0, "quench_time", self.quench_time, ">= 0")
         _check(self.dt_max > 0, "dt_max", self.dt_max, "> 0")
         _check(0 < self.dt_min <= self.dt_max, "dt_min", self.dt_min, "in (0, dt_max]")
         _check(self.dt_overshoot > 0, "dt_overshoot", self.dt_overshoot, "> 0")

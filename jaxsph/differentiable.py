@@ -114,6 +114,13 @@ def compiled_out(cfg) -> dict[str, str]:
         out["alpha"] = f"artificial viscosity was compiled out ({why})"
     if not cfg.thermostat:
         out["T0"] = "T0 acts only through the thermostat, which is off (thermostat=False)"
+    if not cfg.use_berendsen:
+        why = "thermostat=False" if not cfg.thermostat else "thermostat_tau is None or 0"
+        out["thermostat_tau"] = f"the Berendsen relaxation was compiled out ({why})"
+    if not cfg.use_quench:
+        why = "thermostat=False" if not cfg.thermostat else "quench_from is None"
+        for k in ("quench_from", "quench_time"):
+            out[k] = f"the quench schedule was compiled out ({why})"
     return out
 
 

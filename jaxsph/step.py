@@ -35,7 +35,7 @@ from .config import Config, Params
 from .density import h_tolerance, solve_h
 from .neighbours import NeighbourBuilder, Neighbours
 from .state import State, cohesive_density
-from .thermostat import apply_thermostat, scaled_temperatures
+from .thermostat import thermostat_temperatures, thermostat_transform
 
 
 class Carry(NamedTuple):
@@ -107,28 +107,42 @@ def _commit(old: Carry, new_state: State, new_nbrs: Neighbours, code, bad, batch
     return cond(code == 0, lambda _: Carry(new_state, new_nbrs, old.status), fail, None)
 
 
-def _finish(state: State, residual, params: Params, cfg: Config):
-    """Thermostat, EOS refresh and next Δt; returns (state, per-particle Δt)."""
+def _finish(state: State, residual, params: Params, cfg: Config, dt=None):
+    """Thermostat (of the step of length ``dt`` that ended at ``state.time``), EOS refresh and
+    next Δt; returns (state, per-particle Δt)."""
     if cfg.thermostat:
-        state = apply_thermostat(state, params)
+        state = thermostat_transform(state, params, cfg, dt)
     state = refresh_eos(state, params)
+    dt, dt_i = step_dt(state, params, cfg)
+    return state._replace(dt=dt), dt_i
+
+
+def step_dt(state: State, params: Params, cfg: Config):
+    """(Δt of the next step, per-particle Δt_i of Eq. 13) at ``state``: ``params.dt_max``
+    with ``fixed_dt``, else the smaller of it and min Δt_i. ``params`` is the one source of
+    Δt_max: set-up, every step and a member or rollout with its own ``dt_max`` all use it."""
     dt_i = timestep.of_config(state, params, cfg)
     dt = params.dt_max if cfg.fixed_dt else jnp.minimum(params.dt_max, jnp.min(dt_i))
-    return state._replace(dt=jnp.asarray(dt, state.time.dtype)), dt_i
+    return jnp.asarray(dt, state.time.dtype), dt_i
 
 
-def _predicted_temperature(u_pred, state: State, params: Params, cfg: Config):
+def _predicted_temperature(u_pred, state: State, params: Params, cfg: Config, t=None, dt=None):
     """T at which a step's rates are evaluated: T(u_pred, rho) (rho_bar with the cohesion
     option), rescaled to mean T0 when the thermostat is on (Eq. 14; what the state will hold
-    after :func:`_finish`, to O(Δt²))."""
+    after :func:`_finish`, to O(Δt²)); with a quench schedule or τ_T, by the factor of the
+    step of length ``dt`` ending at ``t`` (:mod:`jaxsph.thermostat`)."""
     T = eos.temperature(u_pred, cohesive_density(state), params.a, params.k_B)
-    return scaled_temperatures(T, state.mass, params.T0) if cfg.thermostat else T
+    return thermostat_temperatures(T, state.mass, params, cfg, t, dt) if cfg.thermostat else T
 
 
-def _step_size(state: State, t_target):
-    """Δt for this step, shortened to land exactly on ``t_target``."""
+def _step_size(state: State, params: Params, cfg: Config, t_target):
+    """Δt for this step from ``params`` and the state (:func:`step_dt`, equal to the
+    ``state.dt`` the previous step recorded with the same ``params``), shortened to land
+    exactly on ``t_target``."""
+    dt = params.dt_max if cfg.fixed_dt else step_dt(state, params, cfg)[0]
+    dt = jnp.asarray(dt, state.time.dtype)
     remaining = t_target - state.time
-    return jnp.where(state.dt >= remaining * (1.0 - 1e-9), remaining, state.dt)
+    return jnp.where(dt >= remaining * (1.0 - 1e-9), remaining, dt)
 
 
 def make_static_step(cfg: Config, builder: NeighbourBuilder, *, batched: bool = False):
@@ -137,16 +151,17 @@ def make_static_step(cfg: Config, builder: NeighbourBuilder, *, batched: bool = 
 
     def step(carry: Carry, params: Params, t_target) -> Carry:
         s = carry.state
-        dt = _step_size(s, t_target)
+        dt = _step_size(s, params, cfg, t_target)
         new = s
         if cfg.use_conduction:
             u_half = s.u + 0.5 * dt * s.dudt_cond
-            T = _predicted_temperature(u_half + 0.5 * dt * s.dudt_cond, s, params, cfg)
+            u_pred = u_half + 0.5 * dt * s.dudt_cond
+            T = _predicted_temperature(u_pred, s, params, cfg, s.time + dt, dt)
             pairs = carry.nbrs.hydro
             rate = forces.all_conduction(pairs, s.pos, s.mass, s.h, T, s.rho, box, params.kappa)
             new = new._replace(u=u_half + 0.5 * dt * rate, dudt_cond=rate)
         new = new._replace(time=s.time + dt, step=s.step + 1)
-        new, dt_i = _finish(new, jnp.zeros_like(s.u), params, cfg)
+        new, dt_i = _finish(new, jnp.zeros_like(s.u), params, cfg, dt)
         code, bad = _failure(new, jnp.zeros_like(s.u), dt_i, params, cfg)
         return _commit(carry, new, carry.nbrs, code, bad, batched)
 
@@ -160,7 +175,7 @@ def make_dynamic_step(cfg: Config, builder: NeighbourBuilder, *, batched: bool =
 
     def step(carry: Carry, params: Params, t_target) -> Carry:
         s = carry.state
-        dt = _step_size(s, t_target)
+        dt = _step_size(s, params, cfg, t_target)
         dudt = s.dudt + s.dudt_cond if cfg.use_conduction else s.dudt
         vel_half = s.vel + 0.5 * dt * s.acc
         u_half = s.u + 0.5 * dt * dudt
@@ -198,7 +213,8 @@ def make_dynamic_step(cfg: Config, builder: NeighbourBuilder, *, batched: bool =
             )  # fmt: skip
             terms = {"cohesion_zeta": coh.zeta}
         rho_coh = None if coh is None else coh.rho
-        T = _predicted_temperature(u_pred, s._replace(rho=dens.rho, rho_coh=rho_coh), params, cfg)
+        s_pred = s._replace(rho=dens.rho, rho_coh=rho_coh)
+        T = _predicted_temperature(u_pred, s_pred, params, cfg, s.time + dt, dt)
         if cfg.use_cohesion:
             P, c = cohesion.force_eos(dens.rho, T, params)
         else:
@@ -243,7 +259,7 @@ def make_dynamic_step(cfg: Config, builder: NeighbourBuilder, *, batched: bool =
             step=s.step + 1,
             rho_coh=rho_coh,
         )
-        new, dt_i = _finish(new, dens.residual, params, cfg)
+        new, dt_i = _finish(new, dens.residual, params, cfg, dt)
         code, bad = _failure(new, dens.residual, dt_i, params, cfg)
         return _commit(carry, new, nbrs, code, bad, batched)
 
@@ -309,6 +325,4 @@ def initial_rates(cfg: Config, state: State, nbrs: Neighbours, params: Params) -
         state = state._replace(
             acc=r.acc, dudt=r.dudt, dudt_cond=r.dudt_cond, vsig=r.vsig, drho_dt=r.drho_dt
         )
-    dt_i = timestep.of_config(state, params, cfg)
-    dt = cfg.dt_max if cfg.fixed_dt else jnp.minimum(params.dt_max, jnp.min(dt_i))
-    return state._replace(dt=jnp.asarray(dt, state.time.dtype))
+    return state._replace(dt=step_dt(state, params, cfg)[0])
