@@ -1,7 +1,7 @@
-"""Our full-physics step beside PySPH on the issue #12 peer case, in one command.
+"""Our full-physics step beside PySPH on a 3D Taylor-Green peer case, in one command.
 
-    python benchmarks/pysph_peer.py [--pysph-python PATH] [--repeat 2] [--steps 200]
-        [--script ../shared/bench/pysph_tgv3d.py]
+    python benchmarks/pysph_peer.py [--pysph-python PYTHON | --pysph-venv DIR]
+        [--script benchmarks/pysph_tgv3d.py] [--repeat 2] [--steps 200]
 
 PySPH side: ``pysph_tgv3d.py`` (PySPH 1.0b2, WCSPH 3D periodic Taylor-Green, 27^3 = 19,683
 particles, ~65 neighbours) with ``--openmp`` and OMP_NUM_THREADS=2, run for 55 and for 5 steps;
@@ -9,9 +9,11 @@ particles, ~65 neighbours) with ``--openmp`` and OMP_NUM_THREADS=2, run for 55 a
 first fills PySPH's compiled-code cache). Our side: ``step_throughput.py``'s measurement of the
 spinodal step (same N, N_ngb 64, float32, thermostat, kappa 0.01, alpha 1). The two alternate
 (PySPH, ours, PySPH, ...) so that a busy machine hits both alike; the ratio is of the best of
-each. PySPH is looked for in ``--pysph-python``, else $PYSPH_VENV/bin/python, else
-/work/pysph-venv/bin/python, else this interpreter; without it, one line says so and only ours
-runs. It is not a dependency of jaxsph.
+each. PySPH is looked for in ``--pysph-python``, else ``--pysph-venv``/bin/python, else
+$PYSPH_VENV/bin/python, else this interpreter; without it, one line says so and only ours
+runs. It is not a dependency of jaxsph: install it into an environment of its own
+(``pip install pysph==1.0b2``). ``--script`` is the PySPH case, by default
+``benchmarks/pysph_tgv3d.py`` beside this file.
 """
 
 from __future__ import annotations
@@ -24,15 +26,17 @@ import tempfile
 import time
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-SCRIPT = os.path.join(HERE, "..", "..", "shared", "bench", "pysph_tgv3d.py")
+SCRIPT = os.path.join(HERE, "pysph_tgv3d.py")
 
 
-def find_pysph(explicit: str | None) -> str | None:
-    """An interpreter that imports pysph, or None."""
+def find_pysph(explicit: str | None, venv: str | None = None) -> str | None:
+    """An interpreter that imports pysph (``explicit``, then ``venv``/bin/python, then
+    $PYSPH_VENV/bin/python, then this one), or None."""
     cands = [explicit] if explicit else []
-    if os.environ.get("PYSPH_VENV"):
-        cands.append(os.path.join(os.environ["PYSPH_VENV"], "bin", "python"))
-    cands += ["/work/pysph-venv/bin/python", sys.executable]
+    for root in (venv, os.environ.get("PYSPH_VENV")):
+        if root:
+            cands.append(os.path.join(root, "bin", "python"))
+    cands.append(sys.executable)
     for py in cands:
         if py and os.path.exists(py):
             ok = subprocess.run([py, "-c", "import pysph"], capture_output=True).returncode == 0
@@ -84,18 +88,19 @@ class Ours:
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--pysph-python", default=None)
-    ap.add_argument("--script", default=SCRIPT)
+    ap.add_argument("--pysph-python", default=None, help="an interpreter that imports pysph")
+    ap.add_argument("--pysph-venv", default=None, help="a virtual environment holding pysph")
+    ap.add_argument("--script", default=SCRIPT, help="the PySPH case (default: %(default)s)")
     ap.add_argument("--nx", type=int, default=27)
     ap.add_argument("--threads", type=int, default=2, help="OMP_NUM_THREADS for PySPH")
     ap.add_argument("--repeat", type=int, default=2, help="PySPH/ours alternations")
     ap.add_argument("--steps", type=int, default=200, help="our timed chunk")
     args = ap.parse_args(argv)
-    py = find_pysph(args.pysph_python)
+    py = find_pysph(args.pysph_python, args.pysph_venv)
     n = args.nx**3
     if py is None or not os.path.exists(args.script):
         why = "PySPH is not installed" if py is None else f"no {args.script}"
-        print(f"{why} (pip install pysph==1.0b2 into a venv, PYSPH_VENV=...): running only ours")
+        print(f"{why} (pip install pysph==1.0b2 into a venv, --pysph-venv DIR): running only ours")
         t = min(Ours(args.nx, args.steps).step_s() for _ in range(1))
         print(f"ours: {n / t:,.0f} particle-steps/s ({1e3 * t:.2f} ms/step)")
         return
