@@ -7,7 +7,7 @@ E = E_kin + sum m u on a one-phase van der Waals fluid (rho0 = 0.5, T = 1.5 > T_
 velocities of rms 0.3 per component, jittered lattice), thermostat and conduction off, fixed
 Δt. The isentropic energy is conserved exactly by the continuous equations (paper Eqs. 6, 8,
 with Eq. 10 the viscous terms are pairwise conservative too), so any change of E is the
-integrator's (KDK, sheet §7) or one of the approximations varied here:
+integrator's (KDK, docs/equations.md §7) or one of the approximations varied here:
 
 - the per-step linearised h solve (``h_linearised=True``, the default) against the exact
   solve (``h_linearised=False``, Newton to h_tol = 1e-12);

@@ -2,7 +2,7 @@
 
     python benchmarks/error_vs_runtime.py [--out DIR] [--quick] [--only conduction|spinodal]
 
-Conduction (physics sheet §8, static, κ = 0.01, to t = 1): 2D N = 1024 ... 16384 (N_ngb 40)
+Conduction (docs/equations.md §8, static, κ = 0.01, to t = 1): 2D N = 1024 ... 16384 (N_ngb 40)
 and 3D N = 2000, 8000 (N_ngb 60) at Δt_max = 1e-3, 1e-2 and 1 (the Eq. 13 criteria alone
 decide; 1e-4, the paper's, at N = 1024 and 4096), float64 and float32. Error: mean
 |T - T_exact| over 50 bins. Spinodal (2D, T0 = 0.8, N_ngb 30, float64, to t = 1.5, seeds 0-2

@@ -1,4 +1,4 @@
-"""t_D with the paper's initial glass noise, beside the paper's 0.31 (issue #11; sheet §9, §10).
+"""t_D with the paper's initial glass noise, beside the paper's 0.31 (docs/equations.md §9, §10).
 
     python benchmarks/paper_noise_td.py [--seeds 0 1 2 3] [--n 2000] [--baseline]
         [--sweep] [--sweep-n 1000] [--sweep-t-max 6] [--json OUT.json]

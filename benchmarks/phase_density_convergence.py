@@ -1,8 +1,8 @@
-"""Late-time phase densities at T0 = 0.8 (thermostat) against resolution (issue #4).
+"""Late-time phase densities at T0 = 0.8 (thermostat) against resolution.
 
     python benchmarks/phase_density_convergence.py --n 2000 4000 8000 --t-end 10 --out DIR
 
-The study in the issue #4 note: ``--n 2000 --t-end 40``, ``--n 4000 --t-end 10``,
+The study behind docs/coexistence.md: ``--n 2000 --t-end 40``, ``--n 4000 --t-end 10``,
 ``--n 8000 --t-end 10`` and ``--n 2000 --n-ngb 48 --t-end 20`` into one DIR.
 
 Runs the small scale's spinodal set-up (2D, rho0 = 0.5, N_ngb = 30, adaptive dt) at each N as

@@ -1,4 +1,4 @@
-"""Run the paper's experiments at a chosen scale and write a Markdown report (issue #4).
+"""Run the paper's experiments at a chosen scale and write a Markdown report.
 
     python benchmarks/reproduce.py --scale small --out DIR [--only NAME ...] [--fresh]
     python benchmarks/reproduce.py --scale small --out DIR --report-only

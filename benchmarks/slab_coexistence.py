@@ -1,12 +1,12 @@
-"""Liquid slab in its vapour from two starts: does a flat interface exchange mass? (issue #11)
+"""Liquid slab in its vapour from two starts: does a flat interface exchange mass?
 
     python benchmarks/slab_coexistence.py --out runs/slab [--dim 2] [--n 3000] [--t-end 5]
         [--T0 0.8] [--starts maxwell frozen] [--set cohesion_range=2 ...] [--figure]
 
-Each start is a ``slab`` scene run (physics sheet §13) into OUT/<start>/ (an ordinary run
+Each start is a ``slab`` scene run (docs/equations.md §13) into OUT/<start>/ (an ordinary run
 directory: restart it, ``jaxsph analyze`` it):
 
-- ``maxwell``: the binodal densities at T0 (1.457342 / 0.071696 at T0 = 0.8, sheet §6);
+- ``maxwell``: the binodal densities at T0 (1.457342 / 0.071696 at T0 = 0.8, docs/equations.md §6);
 - ``frozen``: the state the 2D spinodal runs freeze in (``--frozen``, default 1.4615 / 0.116).
 
 The 2D defaults are the issue's (N = 3000, n_ngb = 30, thermostat, kappa = 0.01); with
@@ -166,7 +166,8 @@ def table(name, start, series, eq, ref, times) -> list[str]:
 
 
 def ref_mu(ref, series) -> float:
-    """The vdW chemical potential g at the binodal (both phases equal there, sheet §6)."""
+    """The vdW chemical potential g at the binodal (both phases equal there,
+    docs/equations.md §6)."""
     from jaxsph.analysis.thermo import gibbs
 
     return float(gibbs(ref[0], ref[3])) if len(ref) > 3 else math.nan

@@ -10,7 +10,7 @@ error, the largest density, the first bad step) and the message. Writes ``stabil
 behaviour live in the test suite). ``--jobs`` cases run at once (default 2, one per core of a
 2-core machine; the rows' wall times then include that sharing).
 
-Cases (issue #10): deep and near-critical quenches, stiff conduction, α, forced Δt, float32
+Cases: deep and near-critical quenches, stiff conduction, α, forced Δt, float32
 against float64, colliding liquid slabs towards ρ = 1/b (2D and 3D), a 3D deep quench, and 2D
 particle counts 10^4, 10^5 and 10^6 (a few steps each; ``--big-n`` to change: 10^5 peaks at
 8.9 GB; 10^6 would need about 70 GB and the memory guard, :mod:`jaxsph.memory`, refuses it in

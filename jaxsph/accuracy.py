@@ -1,9 +1,9 @@
-"""Error against run time: measured cases, Pareto fronts and convergence orders (issue #10).
+"""Error against run time: measured cases, Pareto fronts and convergence orders.
 
 Two kinds of case, each timed as a user would run it (glass from the cache, set-up, compile
 and the run; ``wall_s`` is all of it after the glass, ``run_s`` the steps alone):
 
-- :func:`conduction_case`: the static conduction test (physics sheet §8), the binned T
+- :func:`conduction_case`: the static conduction test (docs/equations.md §8), the binned T
   profile (50 bins, as the paper) against the periodic erf solution; the global offset of the
   SPH density bias (paper Sec. III A) is removed first. Its error has a spatial part (N,
   N_ngb) and a temporal part (Δt): :func:`convergence_order` of the Δt part is measured
@@ -79,7 +79,7 @@ def conduction_case(
     n_bins: int = 50,
     steps_per_chunk: int = 100,
 ) -> dict:
-    """One static conduction run (sheet §8) to ``t_end``: error of the binned T profile.
+    """One static conduction run (docs/equations.md §8) to ``t_end``: error of the binned T profile.
 
     **Returns:** a dict with the inputs, ``steps``, ``wall_s`` (set-up + compile + run),
     ``run_s`` (steps after the first chunk, scaled to all steps), ``error_mae`` and
@@ -94,7 +94,7 @@ def conduction_case(
     steps = int(carry.state.step)
     s = carry.state
     x, T, _ = binned_profile(np.asarray(s.pos[:, 0]), np.asarray(s.T), n_bins=n_bins)
-    chi = kappa / (1.5 * float(sim.cfg.k_B))  # rho0 = 1.5, c_v = k_B (sheet §8)
+    chi = kappa / (1.5 * float(sim.cfg.k_B))  # rho0 = 1.5, c_v = k_B (docs/equations.md §8)
     offset = float(np.mean(np.asarray(s.T))) - 0.9  # the SPH density bias (paper Sec. III A)
     err = np.abs(T - offset - conduction_profile(x, float(s.time), chi=chi))
     per_step = rest_s / max(1, steps - first)

@@ -14,8 +14,8 @@ with u_th = k T evolving along its isentrope, du_th/dt = (P_th / rho^2) d rho/dt
 the paper's model (then this module is never traced).
 
 **Force.** H_i = λ h_i depends on the positions through the fixed-kernel-mass condition
-V h_i^d rho_i = N_ngb m_bar (sheet §3): d ln h_i = -(f_i / (d rho_i)) sum_j m_j grad_i W_ij(h_i)
-. (dx_i - dx_j), f_i of Eq. 7. So
+V h_i^d rho_i = N_ngb m_bar (docs/equations.md §3): d ln h_i = -(f_i / (d rho_i)) sum_j m_j grad_i
+W_ij(h_i) . (dx_i - dx_j), f_i of Eq. 7. So
 
     d rho_bar_i / dx_k = sum_j m_j grad_i W_ij(H_i) (δ_ik - δ_jk)
                          + zeta_i sum_j m_j grad_i W_ij(h_i) (δ_ik - δ_jk),

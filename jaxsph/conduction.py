@@ -1,4 +1,4 @@
-"""Thermal conduction (paper Eq. 9; sheet §5, Cleary & Monaghan 1999).
+"""Thermal conduction (paper Eq. 9; docs/equations.md §5, Cleary & Monaghan 1999).
 
     du_i/dt = sum_j m_j (kappa_i + kappa_j) (T_i - T_j) / (rho_i rho_j)
                     * (r_ij . grad_i W_bar_ij) / r_ij^2

@@ -1,4 +1,5 @@
-"""Density summation, smoothing-length solve and grad-h factor (paper Eqs. 5, 7; sheet §2–3).
+"""Density summation, smoothing-length solve and grad-h factor (paper Eqs. 5, 7;
+docs/equations.md §2–3).
 
 rho_i = sum_j m_j W(r_ij, h_i)                           (Eq. 5, j = i included)
 rho_i <- rho_i - eps(N_ngb) m_i W(0, h_i)                (Dehnen & Aly 2012, 3D only)
@@ -22,7 +23,7 @@ from . import kernel
 from .batching import member_cond
 from .neighbours import PairList, map_blocks, pair_separations, row_values
 
-#: Dehnen & Aly (2012) C4 bias fit eps(N) = EPS_100 (N/100)^-ALPHA (sheet §2, 3D only).
+#: Dehnen & Aly (2012) C4 bias fit eps(N) = EPS_100 (N/100)^-ALPHA (docs/equations.md §2, 3D only).
 BIAS_EPS_100 = 0.01342
 BIAS_ALPHA = 1.579
 
@@ -206,5 +207,5 @@ def _at_root_jvp(cfg, primals, tangents):
 
 
 def nominal_h(rho, mass, n_ngb, dim):
-    """h from the fixed-kernel-mass condition at density ``rho`` (sheet §3)."""
+    """h from the fixed-kernel-mass condition at density ``rho`` (docs/equations.md §3)."""
     return (n_ngb * mass / (kernel.volume_factor(dim) * rho)) ** (1.0 / dim)

@@ -1,4 +1,4 @@
-"""van der Waals equation of state in reduced units (physics sheet §6; paper Eqs. 11, 12).
+"""van der Waals equation of state in reduced units (docs/equations.md §6; paper Eqs. 11, 12).
 
     P = rho k T / (1 - b rho) - a rho^2          (Eq. 11)
     u = k T - a rho,  so  T = (u + a rho) / k      (Eq. 12, c_v = k)
@@ -43,7 +43,8 @@ def thermal_sound_speed(rho, T, b, k_B):
 
 
 def sound_speed_sq(rho, T, a, b, k_B):
-    """Adiabatic c_s^2 = (dP/drho)_s = 2 k T / (1 - b rho)^2 - 2 a rho (sheet §6, c_v = k)."""
+    """Adiabatic c_s^2 = (dP/drho)_s = 2 k T / (1 - b rho)^2 - 2 a rho for c_v = k
+    (docs/equations.md §6)."""
     return 2.0 * k_B * T / (1.0 - b * rho) ** 2 - 2.0 * a * rho
 
 
@@ -53,7 +54,7 @@ def isothermal_sound_speed_sq(rho, T, a, b, k_B):
 
 
 def sound_speed(rho, T, a, b, k_B):
-    """c = sqrt(max(c_s^2, 0)), with a gradient-safe clamp (sheet §4, open point 2)."""
+    """c = sqrt(max(c_s^2, 0)), with a gradient-safe clamp (docs/equations.md §4, open point 2)."""
     c2 = sound_speed_sq(rho, T, a, b, k_B)
     pos = c2 > 0.0
     return jnp.where(pos, jnp.sqrt(jnp.where(pos, c2, 1.0)), 0.0)

@@ -8,7 +8,7 @@ smooth loss, the configuration should use ``fixed_dt=True`` (an adaptive Δt is 
 particles, so its derivative jumps whenever the limiting particle changes).
 
 - :func:`fit_conductivity`: κ from a measured static conduction profile (scene ``conduction``,
-  ``Config(fixed_particles=True, fixed_dt=True, ...)``; physics sheet §8).
+  ``Config(fixed_particles=True, fixed_dt=True, ...)``; docs/equations.md §8).
 - :func:`fit_viscosity`: the artificial-viscosity strength α from a measured E_kin(t) curve of a
   damped flow.
 - :func:`fit_parameter`: the optimiser loop both use, for any scalar loss ``loss(value)``.

@@ -1,4 +1,4 @@
-"""Momentum and energy equations with grad-h terms (paper Eqs. 6 and 8; sheet §4).
+"""Momentum and energy equations with grad-h terms (paper Eqs. 6 and 8; docs/equations.md §4).
 
     dv_i/dt = -sum_j m_j [A_i grad_i W_ij(h_i) + A_j grad_i W_ij(h_j)],  A = f P / rho^2
     du_i/dt =  A_i sum_j m_j v_ij . grad_i W_ij(h_i)

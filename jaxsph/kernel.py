@@ -1,4 +1,4 @@
-"""Wendland C4 kernel in 1D, 2D and 3D (physics sheet §1, paper Eq. 1).
+"""Wendland C4 kernel in 1D, 2D and 3D (docs/equations.md §1, paper Eq. 1).
 
 ``h`` is the compact support radius (Gadget / Dehnen & Aly convention): W = 0 for r >= h.
 
@@ -35,7 +35,7 @@ def _dw_over_q(q, dim: int):
 
 
 def w(r, h, dim: int):
-    """Kernel value W(r, h) (sheet §1)."""
+    """Kernel value W(r, h) (docs/equations.md §1)."""
     q = r / h
     return SIGMA[dim] * _w(q, dim) / h**dim
 
@@ -65,7 +65,8 @@ def dw_dr(r, h, dim: int):
 
 
 def dw_dh(r, h, dim: int):
-    """Smoothing-length derivative dW/dh = -sigma_d h^-(d+1) [d w(q) + q w'(q)] (sheet §1)."""
+    """Smoothing-length derivative dW/dh = -sigma_d h^-(d+1) [d w(q) + q w'(q)]
+    (docs/equations.md §1)."""
     q = r / h
     return -SIGMA[dim] * (dim * _w(q, dim) + q * q * _dw_over_q(q, dim)) / h ** (dim + 1)
 

@@ -1,10 +1,11 @@
 """End-of-run analysis: per-output diagnostics, PNG figures and a short ``report.md``.
 
 Everything here works from the snapshots in an output directory (``jaxsph analyze DIR``), with
-:mod:`jaxsph.analysis` doing the physics: phase statistics and ξ_l, ξ_v (sheet §9), the binodal
-(sheet §6) and the conduction profile (sheet §8). Spinodal-type runs get density slices at
-several times, the (ρ, T) path of each phase over binodal and spinodal, ξ(t) on log-log axes and
-E_kin(t); conduction runs get binned T(x) profiles against the analytic solution.
+:mod:`jaxsph.analysis` doing the physics: phase statistics and ξ_l, ξ_v (docs/equations.md §9), the
+binodal (docs/equations.md §6) and the conduction profile (docs/equations.md §8). Spinodal-type runs
+get density slices at several times, the (ρ, T) path of each phase over binodal and spinodal, ξ(t)
+on log-log axes and E_kin(t); conduction runs get binned T(x) profiles against the analytic
+solution.
 """
 
 from __future__ import annotations
@@ -315,7 +316,7 @@ def _fit_text(fit) -> str:
 
 
 def _conduction(outdir: Path, snaps, params):
-    """Binned T(x) against the analytic two-interface solution (sheet §8)."""
+    """Binned T(x) against the analytic two-interface solution (docs/equations.md §8)."""
     T_l, T_r = float(params.get("T_left", 0.8)), float(params.get("T_right", 1.0))
     rho0, k_B = float(params.get("rho0", 1.5)), float(params.get("k_B", 1.0))
     chi = float(params.get("kappa", 0.01)) / (rho0 * k_B)

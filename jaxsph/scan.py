@@ -1,4 +1,4 @@
-"""The chunked ``lax.scan`` time loop over a step (sheet §7)."""
+"""The chunked ``lax.scan`` time loop over a step (docs/equations.md §7)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Timestep criteria (paper Eq. 13; sheet §7) plus the explicit-conduction limit.
+"""Timestep criteria (paper Eq. 13; docs/equations.md §7) plus the explicit-conduction limit.
 
     dt_i = min[ sqrt(2 eta1 h_i / |a_i|),  eta2 h_i / v_i^sig,  eta3 (u_i - u_min) / |du_i/dt|,
                 eta_c rho_i k_B h_i^2 / kappa_i,  dt_max ]

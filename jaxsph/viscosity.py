@@ -1,4 +1,4 @@
-"""Artificial viscosity in the Gadget-2 signal-velocity form (paper Eq. 10; sheet §4).
+"""Artificial viscosity in the Gadget-2 signal-velocity form (paper Eq. 10; docs/equations.md §4).
 
     w_ij = v_ij . r_ij / |r_ij|  if approaching, else 0
     v_sig = c_i + c_j - 3 w_ij
@@ -6,7 +6,7 @@
     a_i   = -sum_j m_j Pi_ij grad_i W_bar_ij
     du_i  = 1/2 sum_j m_j Pi_ij v_ij . grad_i W_bar_ij    (>= 0)
 
-No Balsara switch and no limiter (sheet open point 1).
+No Balsara switch and no limiter (docs/equations.md §12, item 1).
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Power-law and two-regime fits (sheet §9, Tables I and II)."""
+"""Power-law and two-regime fits (docs/equations.md §9, Tables I and II)."""
 
 import numpy as np
 import pytest

@@ -1,4 +1,4 @@
-"""Characteristic lengths xi_l, xi_v (paper Eq. 16, sheet §9)."""
+"""Characteristic lengths xi_l, xi_v (paper Eq. 16, docs/equations.md §9)."""
 
 import numpy as np
 import pytest
@@ -35,8 +35,8 @@ def test_slab_lattice(d):
 def test_sphere_monte_carlo(rng):
     # A liquid ball of radius R inside a vapour shell sampled densely on its surface: the
     # distance of an interior point to the vapour is R - r, and E[R - r] = R - 3R/4 = R/4
-    # (sheet §9; the paper's "1/4 of the diameter" is off by 2). Monte-Carlo standard error
-    # sqrt(3/80) R / sqrt(N) = 4.1e-4 for N = 2e4; the finite surface sampling (spacing
+    # (docs/equations.md §9; the paper's "1/4 of the diameter" is off by 2). Monte-Carlo standard
+    # error sqrt(3/80) R / sqrt(N) = 4.1e-4 for N = 2e4; the finite surface sampling (spacing
     # Delta = 0.0048) adds a bias ~ E[Delta^2/(10 s)] ~ 1e-4. Tolerance 4 SE + 3e-4.
     R, n_in, n_s = 0.3, 20000, 50000
     c = np.array([0.5, 0.5, 0.5])
@@ -69,8 +69,8 @@ def test_matches_brute_force_minimum_image(rng):
 
 
 def test_empty_phase_convention():
-    # Sheet §9 [A]: xi = L when the other phase is empty ("xi_v = 1 at the initial state");
-    # a mean over an empty phase is NaN.
+    # docs/equations.md §9 (a choice): xi = L when the other phase is empty ("xi_v = 1 at the
+    # initial state"); a mean over an empty phase is NaN.
     pos = lattice(8, 3)
     xi_l, xi_v = characteristic_lengths(pos, np.full(len(pos), 0.5), 1.0)
     assert np.isnan(xi_l) and xi_v == 1.0
@@ -99,6 +99,6 @@ def test_2d_stored_with_zero_z(rng):
 
 
 def test_length_shift():
-    # E_T = exp[(T_c - T0)/0.1] (sheet §9): 1 at T_c, exp(3.85185...) at T0 = 0.8.
+    # E_T = exp[(T_c - T0)/0.1] (docs/equations.md §9): 1 at T_c, exp(3.85185...) at T0 = 0.8.
     assert length_shift(32 / 27) == pytest.approx(1.0, rel=1e-15)
     assert length_shift(0.8) == pytest.approx(np.exp((32 / 27 - 0.8) / 0.1), rel=1e-15)

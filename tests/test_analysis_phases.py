@@ -1,4 +1,5 @@
-"""Phase labels, per-phase statistics, time markers, E_kin and binned profiles (sheet §9)."""
+"""Phase labels, per-phase statistics, time markers, E_kin and binned profiles
+(docs/equations.md §9)."""
 
 import numpy as np
 import pytest

@@ -1,4 +1,5 @@
-"""van der Waals binodal, spinodal, lever rule and the conduction profile (sheet §6, §8)."""
+"""van der Waals binodal, spinodal, lever rule and the conduction profile
+(docs/equations.md §6, §8)."""
 
 import numpy as np
 import pytest
@@ -18,7 +19,8 @@ from jaxsph.analysis import (
     vapour_density_from_fraction,
 )
 
-# Sheet §6 table: T, rho_vap, rho_liq, P_sat, rho_spin_low, rho_spin_high (6 decimals).
+# The table of docs/equations.md §6 (6 decimals):
+# T, rho_vap, rho_liq, P_sat, rho_spin_low, rho_spin_high.
 TABLE = np.array(
     [
         [0.60, 0.015609, 1.633250, 0.008952, 0.181421, 1.327778],
@@ -34,7 +36,8 @@ TABLE = np.array(
     ]
 )
 
-# Sheet §6 lever rule at rho0 = 0.5: T, liquid volume fraction, mass fraction, mass-averaged rho.
+# The lever rule of docs/equations.md §6 at rho0 = 0.5:
+# T, liquid volume fraction, mass fraction, mass-averaged rho.
 LEVER = np.array(
     [
         [0.60, 0.299, 0.978, 1.598],
@@ -56,7 +59,8 @@ def test_binodal_and_spinodal_match_table(row):
 
 
 def test_binodal_solves_maxwell_construction():
-    # Equal P and g is the definition (sheet §6); double rounding of O(1) terms gives ~1e-15.
+    # Equal P and g is the definition (docs/equations.md §6); double rounding of O(1) terms gives
+    # ~1e-15.
     T = TABLE[:, 0]
     rho_v, rho_l, P = binodal(T)
     np.testing.assert_allclose(pressure(rho_v, T, 2.0, 0.5, 1.0), P, rtol=1e-12, atol=0)
@@ -65,7 +69,8 @@ def test_binodal_solves_maxwell_construction():
 
 
 def test_reduced_binodal_at_090_tc():
-    # Textbook vdW values at T/T_c = 0.9 (sheet §6), quoted to 4 decimals: tolerance 5e-5.
+    # Textbook vdW values at T/T_c = 0.9 (docs/equations.md §6), quoted to 4 decimals: tolerance
+    # 5e-5.
     T_c, rho_c, P_c = critical_point()
     rho_v, rho_l, P = binodal(0.9 * T_c)
     np.testing.assert_allclose(
@@ -170,14 +175,14 @@ def test_vapour_density_from_fraction_inverts_the_lever_rule():
 
 @pytest.mark.parametrize(("t", "expected"), [(1.0, 0.99392), (5.0, 0.93415), (20.0, 0.90066)])
 def test_conduction_profile_check_values(t, expected):
-    # Sheet §8 check values, quoted to 5 decimals: tolerance 5e-6.
+    # The check values of docs/equations.md §8, quoted to 5 decimals: tolerance 5e-6.
     assert conduction_profile(0.75, t) == pytest.approx(expected, abs=5e-6)
 
 
 def test_conduction_profile_midpoint_and_fourier_form():
     # T(1/2, t) = (T_l + T_r)/2 by antisymmetry; the image sum (|n| <= 5) is exact to rounding
-    # for t <= 20 and its truncation is 1e-10 at t = 50 (sheet §8); the same holds against the
-    # Fourier series.
+    # for t <= 20 and its truncation is 1e-10 at t = 50 (docs/equations.md §8); the same holds
+    # against the Fourier series.
     for t, tol in ((0.1, 1e-14), (1.0, 1e-14), (5.0, 1e-14), (20.0, 1e-14), (50.0, 1e-10)):
         assert conduction_profile(0.5, t) == pytest.approx(0.9, abs=tol)
     x = np.linspace(0.0, 1.0, 41)

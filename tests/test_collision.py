@@ -1,4 +1,4 @@
-"""The colliding-slab scene (strong compression towards rho = 1/b; issue #10)."""
+"""The colliding-slab scene (strong compression towards rho = 1/b)."""
 
 import jax.numpy as jnp
 import numpy as np

@@ -1,4 +1,4 @@
-"""Pairwise conservation of the SPH equations on a disordered system (sheet §4, §5)."""
+"""Pairwise conservation of the SPH equations on a disordered system (docs/equations.md §4, §5)."""
 
 import jax.numpy as jnp
 import numpy as np

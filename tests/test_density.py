@@ -1,4 +1,5 @@
-"""Density summation, h solve, grad-h factor and Dehnen-Aly correction (sheet §2, §3)."""
+"""Density summation, h solve, grad-h factor and Dehnen-Aly correction
+(docs/equations.md §2, §3)."""
 
 import jax.numpy as jnp
 import numpy as np
@@ -63,7 +64,8 @@ def test_drho_dh_matches_finite_difference():
 
 
 def test_bias_correction_3d():
-    # sheet §2: eps(250) = 3.158e-3; correction = eps m W(0, h); at N_ngb = 250 it is 2.6e-4 rho
+    # docs/equations.md §2: eps(250) = 3.158e-3; correction = eps m W(0, h); at N_ngb = 250 it is
+    # 2.6e-4 rho
     assert abs(float(density.bias_epsilon(250.0)) - 3.158e-3) < 1e-6
     cfg_on = Config(dim=3, n_ngb=50)
     cfg_off = cfg_on.replace(bias_correction=False)

@@ -1,4 +1,5 @@
-"""A conservative 3D run: energy and momentum conservation, second-order convergence (sheet §7)."""
+"""A conservative 3D run: energy and momentum conservation, second-order convergence
+(docs/equations.md §7)."""
 
 import jax.numpy as jnp
 import numpy as np

@@ -1,4 +1,4 @@
-"""van der Waals EOS (physics sheet §6)."""
+"""van der Waals EOS (docs/equations.md §6)."""
 
 import jax
 import jax.numpy as jnp
@@ -20,7 +20,7 @@ def test_critical_point_is_the_inflection_of_the_critical_isotherm():
 
 
 def test_adiabatic_sound_speed_against_finite_difference_along_adiabat():
-    # Adiabat for c_v = k: T (1 - b rho) / rho = const (sheet §6).
+    # Adiabat for c_v = k: T (1 - b rho) / rho = const (docs/equations.md §6).
     for rho0, T0 in [(0.5, 0.8), (1.5, 1.0), (0.05, 0.8), (0.5, 1.1)]:
         C = T0 * (1 - B * rho0) / rho0
         Ps = lambda r, C=C: eos.pressure(r, C * r / (1 - B * r), A, B, K)
@@ -32,7 +32,7 @@ def test_adiabatic_sound_speed_against_finite_difference_along_adiabat():
 
 
 def test_sound_speed_table():
-    # sheet §6 table: (rho, T) -> c_s^2
+    # docs/equations.md §6 table: (rho, T) -> c_s^2
     for rho, T, cs2 in [(0.5, 0.6, 0.133), (0.5, 0.8, 0.844), (1.5, 0.8, 19.6), (0.05, 0.8, 1.483)]:
         assert abs(float(eos.sound_speed_sq(rho, T, A, B, K)) - cs2) < 1e-3 * max(1, cs2)
 

@@ -1,8 +1,8 @@
 """The pressure force is the exact gradient of the isentropic energy (paper Eqs. 5-7, 11, 12).
 
-With c_v = k the van der Waals isentropes are T (1/rho - b) = C (sheet §6), so with viscosity
-and conduction off U(x) = sum_i m_i u_i(rho_i(x)), u = k C_i rho / (1 - b rho) - a rho, with
-du/drho = P/rho^2 along each particle's isentrope. The grad-h equations of motion must give
+With c_v = k the van der Waals isentropes are T (1/rho - b) = C (docs/equations.md §6), so with
+viscosity and conduction off U(x) = sum_i m_i u_i(rho_i(x)), u = k C_i rho / (1 - b rho) - a rho,
+with du/drho = P/rho^2 along each particle's isentrope. The grad-h equations of motion must give
 m_i a_i = -dU/dx_i, with rho(x) through the fixed-kernel-mass h solve.
 
 U is built independently of the engine's density code: an all-pairs density sum (kernel W

@@ -12,9 +12,9 @@ from jaxsph.scenes import glass as g
 from jaxsph.scenes.lattice import lattice
 
 #: Small systems (dim -> n, n_ngb, box) and the largest relaxed noise accepted for each. The
-#: paper's glass has sigma_rho / rho ~ 1.1e-3 (sheet §10); these small glasses reach about 2e-4
-#: (2D) and 6e-4 (3D), so the thresholds sit at the paper's level, >= 3x above what is reached.
-#: 1D relaxes to the regular lattice (noise ~ 1e-14).
+#: paper's glass has sigma_rho / rho ~ 1.1e-3 (docs/equations.md §10); these small glasses
+#: reach about 2e-4 (2D) and 6e-4 (3D), so the thresholds sit at the paper's level, >= 3x above
+#: what is reached. 1D relaxes to the regular lattice (noise ~ 1e-14).
 SMALL = {1: (200, 8, 1.0), 2: (256, 20, 1.0), 3: (512, 40, 2.0)}
 MAX_NOISE = {1: 1e-3, 2: 1e-3, 3: 2e-3}
 #: Tiny system for the cache tests (each case relaxes once).
@@ -208,7 +208,7 @@ def _key_args():
     return dict(dim=TINY["dim"], n=TINY["n"], n_ngb=TINY["n_ngb"], seed=TINY["seed"], box=1.0)
 
 
-# --- the relaxation stopped at a target noise (the paper's glass, sheet §10) --------------------
+# --- the relaxation stopped at a target noise (the paper's glass, docs/equations.md §10) ------
 
 
 @pytest.mark.parametrize("target", [1.1e-3, pytest.param(4e-3, marks=pytest.mark.slow)])

@@ -1,4 +1,4 @@
-"""Wendland C4 kernel: normalisation, gradient and h-derivative (physics sheet §1)."""
+"""Wendland C4 kernel: normalisation, gradient and h-derivative (docs/equations.md §1)."""
 
 import math
 
@@ -54,7 +54,7 @@ def test_h_derivative_against_finite_difference(dim):
 
 
 def test_self_value_3d():
-    # sheet §1: W(0, h) = 495 / (32 pi h^3) = 4.924 / h^3
+    # docs/equations.md §1: W(0, h) = 495 / (32 pi h^3) = 4.924 / h^3
     assert abs(float(kernel.w_self(1.0, 3)) - 4.92385) < 1e-5
 
 

@@ -15,7 +15,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_energy_balance_temperature():
-    # Published value (physics sheet §6): u_mean = -0.2 at rho0 = 0.5 ends at T = 1.108 (given
+    # Published value (docs/equations.md §6): u_mean = -0.2 at rho0 = 0.5 ends at T = 1.108 (given
     # to 4 digits, so 1e-3). Above T_c the state is one phase: T = (u + a rho0)/k = 1.5 exactly.
     assert rp.energy_balance_temperature(-0.2) == pytest.approx(1.108, abs=1e-3)
     assert rp.energy_balance_temperature(0.5) == pytest.approx(1.5, rel=1e-9)
@@ -29,8 +29,8 @@ def test_phase_balance_against_particle_volumes_and_published_binodal():
     a = {"T0": 0.8, "liquid_fraction_end": n_l / (n_l + n_v), "late_rho_med_liq": rho_l}
     a.update(late_rho_med_vap=rho_v, late_T_liq=0.8, late_T_vap=0.8)
     assert rp.phase_balance(a, rho0)["split_rho_vap"] == pytest.approx(rho_v, rel=1e-12)
-    # The published binodal at T = 0.8 (1.457 / 0.0717, sheet §6) gives the lever-rule liquid
-    # mass fraction 0.9009 at rho0 = 0.5; the 4-digit densities carry a 1e-3 uncertainty.
+    # The published binodal at T = 0.8 (1.457 / 0.0717, docs/equations.md §6) gives the lever-rule
+    # liquid mass fraction 0.9009 at rho0 = 0.5; the 4-digit densities carry a 1e-3 uncertainty.
     lever = (0.5 - 0.0717) / (1.457 - 0.0717) * 1.457 / 0.5
     assert rp.phase_balance(a, 0.5)["lever_liquid_fraction"] == pytest.approx(lever, abs=1e-3)
 

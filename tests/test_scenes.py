@@ -109,8 +109,8 @@ def test_conduction_start_is_the_step_within_density_noise():
     # u from the nominal rho0: T_i - T_init(x_i) = a (rho_i - rho0) / k exactly
     np.testing.assert_allclose(T - T_init, 2.0 * (rho - 1.5), atol=1e-12)
     offset = T - T_init
-    # the SPH density of a 2D glass is ~1 % high (sheet §8: the paper sees the same bias);
-    # around that offset the step is sharp to the glass noise
+    # the SPH density of a 2D glass is ~1 % high (docs/equations.md §8: the paper sees the same
+    # bias); around that offset the step is sharp to the glass noise
     assert 0.0 < np.mean(offset) < 0.05
     assert np.std(offset) < 0.002 and np.max(np.abs(offset - np.mean(offset))) < 0.01
     left, right = x < 0.5, x >= 0.5

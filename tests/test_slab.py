@@ -1,4 +1,5 @@
-"""The slab scene and the bulk-phase measurement of a liquid slab in its vapour (sheet §13)."""
+"""The slab scene and the bulk-phase measurement of a liquid slab in its vapour
+(docs/equations.md §13)."""
 
 import math
 
@@ -14,7 +15,8 @@ from jaxsph.kernel import volume_factor
 from jaxsph.scenes import slab
 from jaxsph.scenes.lattice import coexisting_slab
 
-RHO_V, RHO_L, P_SAT = thermo.binodal(0.8)  # 0.071696, 1.457342, 0.049209 (sheet §6 table)
+# 0.071696, 1.457342, 0.049209 (the table of docs/equations.md §6)
+RHO_V, RHO_L, P_SAT = thermo.binodal(0.8)
 RHO_C = 2.0 / 3.0
 
 
@@ -31,7 +33,7 @@ def _tanh_slab(n=20000, x_rise=0.3, x_fall=0.62, width=0.01, noise=1e-3, seed=0)
     rho = (RHO_V + (RHO_L - RHO_V) * up * down) * (1.0 + noise * rng.standard_normal(n))
     T = 0.8 * (1.0 + noise * rng.standard_normal(n))
     mass = np.full(n, 0.5 / n)
-    h = np.sqrt(30.0 * mass / (volume_factor(2) * rho))  # fixed kernel mass (sheet §3)
+    h = np.sqrt(30.0 * mass / (volume_factor(2) * rho))  # fixed kernel mass (docs/equations.md §3)
     return pos, rho, T, np.asarray(pressure(rho, T, 2.0, 0.5, 1.0)), h, mass
 
 
@@ -67,7 +69,7 @@ def test_bulk_phases_of_a_constructed_slab():
     # medians: dP/drho = c_T^2 = 6.1 (liquid) gives 5 sigma ~ 3e-4 absolute
     assert b["P_liq"] == pytest.approx(P_SAT, abs=5e-4)
     assert b["P_vap"] == pytest.approx(P_SAT, abs=1e-4)
-    # At the Maxwell densities the chemical potentials agree (sheet §6, equal g)
+    # At the Maxwell densities the chemical potentials agree (docs/equations.md §6, equal g)
     assert b["mu_liq"] - b["mu_vap"] == pytest.approx(0.0, abs=5e-4)
     # The liquid fraction from the labels: mass with rho > rho_c, = width of that set here
     s = math.atanh(2.0 * (RHO_C - RHO_V) / (RHO_L - RHO_V) - 1.0)
@@ -118,7 +120,8 @@ def test_default_densities_are_the_binodal_and_bad_ones_are_refused():
     p = scenes.resolve(scenes.get_scene("slab"), {"T0": 0.9})
     assert p["dim"] == 2 and p["thermostat"] and p["kappa"] == 0.01
     rho_l, rho_v = slab.start_densities(p)
-    assert (rho_l, rho_v) == pytest.approx((1.348517, 0.125206), abs=1e-6)  # sheet §6 table
+    # the binodal at T0 = 0.9, from the table of docs/equations.md §6
+    assert (rho_l, rho_v) == pytest.approx((1.348517, 0.125206), abs=1e-6)
     with pytest.raises(ConfigError, match="rho_vap"):
         slab.start_densities({**p, "rho_vap": 0.6})
     with pytest.raises(ConfigError, match="T0"):
@@ -157,8 +160,8 @@ def test_start_is_at_the_maxwell_state(short_run):
     # there turn the 1.5% density bound into 1e-3 in P (2%) and 0.01 in mu
     assert row["bulk_P_vap"] == pytest.approx(P_SAT, rel=0.02)
     assert row["bulk_mu_vap"] == pytest.approx(float(thermo.gibbs(RHO_V, 0.8)), abs=0.01)
-    # the liquid mass fraction is the lever rule's 0.901 (sheet §6) up to the cell rounding of
-    # ~600 particles (whole cells: +6% in the mean density here, so ~1% in the fraction)
+    # the liquid mass fraction is the lever rule's 0.901 (docs/equations.md §6) up to the cell
+    # rounding of ~600 particles (whole cells: +6% in the mean density here, so ~1% in the fraction)
     assert row["x_liq"] == pytest.approx(thermo.lever_rule(0.5, 0.8)[1], abs=0.02)
 
 

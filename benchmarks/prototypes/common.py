@@ -1,4 +1,4 @@
-"""Shared set-up of the prototypes: the issue #12 case and a timer (not part of the engine)."""
+"""Shared set-up of the prototypes: the 3D throughput case and a timer (not part of the engine)."""
 
 from __future__ import annotations
 

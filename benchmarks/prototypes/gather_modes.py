@@ -1,6 +1,6 @@
 """Micro-benchmark: one neighbour-side gather x[idx] ([N] -> [N, K], the unit of every pair
 pass) in the ways XLA:CPU can be asked for it, and 13 fields gathered separately, packed
-[N, 16] row-major, and packed [16, N] field-major (issue #12 lever).
+[N, 16] row-major, and packed [16, N] field-major (a throughput lever).
 
     python benchmarks/prototypes/gather_modes.py [--n 19683] [--k 128] [--repeat 15]
 """

@@ -1,4 +1,4 @@
-"""Lever: particle order by cell (issue #12). Pair-pass time for three particle orders.
+"""Lever: particle order by cell. Pair-pass time for three particle orders.
 
     python benchmarks/prototypes/morton_order.py [--n-side 27] [--blocks 1 3] [--repeat 15]
 

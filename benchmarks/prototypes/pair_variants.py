@@ -1,5 +1,5 @@
 """Levers: one packed per-particle record gather, and pair geometry shared by the density
-and force passes (issue #12). A replica of the engine's two pair passes, in four variants.
+and force passes. A replica of the engine's two pair passes, in four variants.
 
     python benchmarks/prototypes/pair_variants.py [--n-side 27] [--blocks 3] [--repeat 15]
         [--dtype float32]

@@ -1,4 +1,4 @@
-"""Where the compiled chunk's temporary memory goes (issue #12 GPU plan): XLA's buffer sizes
+"""Where the compiled chunk's temporary memory goes (for sizing GPU runs): XLA's buffer sizes
 of the neighbour rebuild (jax-md update, compaction), the two pair passes and a chunk.
 
     python benchmarks/prototypes/rebuild_memory.py [--n-side 20] [--n-ngb 64]

@@ -1,4 +1,4 @@
-"""Lever: both CPU cores for the pair passes (issue #12). XLA:CPU runs a fusion on one thread;
+"""Lever: both CPU cores for the pair passes. XLA:CPU runs a fusion on one thread;
 two host devices (``--xla_force_host_platform_device_count=2``) with the rows of every block
 split between them (``shard_map``) run the two halves at once.
 

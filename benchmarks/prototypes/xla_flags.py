@@ -1,4 +1,4 @@
-"""Lever: XLA CPU flags and threads (issue #12). The pair passes (+ optionally a chunk of
+"""Lever: XLA CPU flags and threads. The pair passes (+ optionally a chunk of
 steps) in fresh processes under different XLA_FLAGS / CPU sets, rounds interleaved.
 
     python benchmarks/prototypes/xla_flags.py [--n-side 27] [--rounds 2] [--step]

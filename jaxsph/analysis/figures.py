@@ -110,7 +110,8 @@ def plot_conduction_profiles(
     figsize=FIGSIZE,
     dpi=DPI,
 ):
-    """Fig. 1: histogram-binned T(x) at several times over the analytic profile (sheet §8).
+    """Fig. 1: histogram-binned T(x) at several times over the analytic profile
+    (docs/equations.md §8).
 
     **Arguments:** times [K]; x, T sequences of K per-particle arrays (x coordinate, T).
     """
@@ -239,7 +240,8 @@ def plot_phase_paths(
     figsize=FIGSIZE,
     dpi=DPI,
 ):
-    """Figs. 4a, 8: the (rho, T) path of each phase over the binodal and spinodal (sheet §6).
+    """Figs. 4a, 8: the (rho, T) path of each phase over the binodal and spinodal
+    (docs/equations.md §6).
 
     **Arguments:** per-output series of mean T and median rho of each phase (phase_stats).
     """
@@ -309,7 +311,7 @@ def plot_length_family(
     figsize=FIGSIZE,
     dpi=DPI,
 ):
-    """Figs. 9, 11: one xi(t) per T0, shifted by E_T = exp[(T_c - T0)/0.1] (sheet §9).
+    """Figs. 9, 11: one xi(t) per T0, shifted by E_T = exp[(T_c - T0)/0.1] (docs/equations.md §9).
 
     **Arguments:** runs maps T0 to (t, xi).
     """

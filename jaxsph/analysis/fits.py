@@ -1,4 +1,4 @@
-"""Power-law fits of growth laws xi ~ A t^alpha (sheet §9, Tables I and II).
+"""Power-law fits of growth laws xi ~ A t^alpha (docs/equations.md §9, Tables I and II).
 
 Fits are ordinary least squares of ln xi against ln t. The exponent's standard error is the
 asymptotic one, sigma / sqrt(S_tt) with sigma^2 = RSS / (n - p), the value quoted as
@@ -23,7 +23,7 @@ __all__ = ["FitResult", "fit_power_law", "fit_two_regimes"]
 
 
 class FitResult(NamedTuple):
-    """xi = prefactor t^exponent on [t_min, t_max] from n points (sheet §9)."""
+    """xi = prefactor t^exponent on [t_min, t_max] from n points (docs/equations.md §9)."""
 
     exponent: float
     exponent_stderr: float
@@ -59,7 +59,7 @@ def _line_fit(s, y):
 
 
 def fit_power_law(t, xi, t_min=0.0, t_max=np.inf):
-    """Fit xi = A t^alpha on t_min <= t <= t_max by least squares in log-log (sheet §9).
+    """Fit xi = A t^alpha on t_min <= t <= t_max by least squares in log-log (docs/equations.md §9).
 
     **Returns:** FitResult; t_min, t_max are those of the points used. Needs >= 3 points.
     """

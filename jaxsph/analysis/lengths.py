@@ -1,11 +1,11 @@
-"""Characteristic lengths xi_l, xi_v of the phase pattern (paper Eq. 16, sheet §9).
+"""Characteristic lengths xi_l, xi_v of the phase pattern (paper Eq. 16, docs/equations.md §9).
 
     xi_l = (1/N_l) sum_{i in liquid} min_{j in vapour} |r_i - r_j|     (periodic minimum image)
     xi_v = (1/N_v) sum_{i in vapour} min_{j in liquid} |r_i - r_j|
 
 Nearest other-phase neighbours come from a periodic scipy cKDTree, so the cost is O(N log N).
-Empty sets (sheet §9 [A]): xi = L when the *other* phase is empty (the paper's "xi_v = 1 at
-the initial state"), and NaN when the phase itself is empty (a mean over no particles).
+Empty sets (docs/equations.md §9, a choice): xi = L when the *other* phase is empty (the paper's
+"xi_v = 1 at the initial state"), and NaN when the phase itself is empty (a mean over no particles).
 """
 
 from __future__ import annotations
@@ -47,7 +47,7 @@ def nearest_other_phase_distance(pos, liquid, box):
 
 
 def characteristic_lengths(pos, rho, box, rho_t=2.0 / 3.0):
-    """(xi_l, xi_v) of paper Eq. 16 (sheet §9), liquid where rho > rho_t.
+    """(xi_l, xi_v) of paper Eq. 16 (docs/equations.md §9), liquid where rho > rho_t.
 
     **Arguments:** pos [N, d] with d = 1, 2, 3 (a 2D run stored as [N, 3] with z = 0 also works);
     rho [N]; box side L (scalar or per-dim); rho_t the phase threshold.
@@ -69,5 +69,6 @@ def characteristic_lengths(pos, rho, box, rho_t=2.0 / 3.0):
 
 
 def length_shift(T0, T_c=32.0 / 27.0, width=0.1):
-    """Plot shift E_T = exp[(T_c - T0)/0.1] applied to xi in Figs. 9 and 11 (sheet §9)."""
+    """Plot shift E_T = exp[(T_c - T0)/0.1] applied to xi in Figs. 9 and 11
+    (docs/equations.md §9)."""
     return np.exp((T_c - np.asarray(T0, dtype=np.float64)) / width)

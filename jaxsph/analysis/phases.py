@@ -1,12 +1,13 @@
-"""Phase labels, per-phase statistics, the t_D / t_xi markers and binned profiles (sheet §9, §8).
+"""Phase labels, per-phase statistics, the t_D / t_xi markers and binned profiles
+(docs/equations.md §9, §8).
 
 A particle is liquid when rho_i > rho_t, with rho_t = rho_c = 1/(3b) = 2/3 in the paper's
-units, and vapour otherwise (sheet §9). Pure numpy; inputs are per-particle arrays.
+units, and vapour otherwise (docs/equations.md §9). Pure numpy; inputs are per-particle arrays.
 
-For a flat liquid slab in its vapour (sheet §13), :func:`slab_interfaces` locates the two
-interfaces on the density profile along one axis and :func:`bulk_phases` measures each phase
+For a flat liquid slab in its vapour (docs/equations.md §13), :func:`slab_interfaces` locates the
+two interfaces on the density profile along one axis and :func:`bulk_phases` measures each phase
 away from them: densities, temperatures, pressures (Eq. 11) and chemical potentials (the
-specific Gibbs energy of sheet §6), and the liquid fraction.
+specific Gibbs energy of docs/equations.md §6), and the liquid fraction.
 """
 
 from __future__ import annotations
@@ -29,12 +30,12 @@ __all__ = [
 
 
 def rho_threshold(b=0.5):
-    """Phase threshold rho_t = rho_c = 1/(3b) (sheet §9); 2/3 for b = 1/2."""
+    """Phase threshold rho_t = rho_c = 1/(3b) (docs/equations.md §9); 2/3 for b = 1/2."""
     return 1.0 / (3.0 * b)
 
 
 def phase_labels(rho, rho_t=2.0 / 3.0):
-    """Boolean array, True for liquid (rho > rho_t), False for vapour (sheet §9)."""
+    """Boolean array, True for liquid (rho > rho_t), False for vapour (docs/equations.md §9)."""
     return np.asarray(rho, dtype=np.float64) > rho_t
 
 
@@ -44,7 +45,7 @@ def _masked_stat(fn, x, mask):
 
 
 def phase_stats(rho, T, rho_t=2.0 / 3.0):
-    """Counts, median density and mean temperature of each phase (sheet §9; Figs. 4, 8).
+    """Counts, median density and mean temperature of each phase (docs/equations.md §9; Figs. 4, 8).
 
     **Returns:** dict(n_liq, n_vap, rho_med_liq, rho_med_vap, T_mean_liq, T_mean_vap); the
     statistics of an empty phase are NaN.
@@ -64,7 +65,7 @@ def phase_stats(rho, T, rho_t=2.0 / 3.0):
 
 
 def demixing_markers(times, rho_max, xi_v, n_liq, n_vap, rho_c=2.0 / 3.0):
-    """(t_D, t_xi) of one run from its output series (sheet §9; paper Sec. III B).
+    """(t_D, t_xi) of one run from its output series (docs/equations.md §9; paper Sec. III B).
 
     - t_D: when max_i rho_i first exceeds rho_c, linearly interpolated between the last output
       below and the first above (the first output itself if it is already above);
@@ -91,7 +92,8 @@ def demixing_markers(times, rho_max, xi_v, n_liq, n_vap, rho_c=2.0 / 3.0):
 
 
 def binned_profile(x, values, n_bins=50, box=1.0):
-    """Histogram profile: mean of values in n_bins equal bins of x over [0, box) (sheet §8).
+    """Histogram profile: mean of values in n_bins equal bins of x over [0, box)
+    (docs/equations.md §8).
 
     Positions are wrapped periodically. **Returns:** (bin centres, mean per bin, count per
     bin); empty bins have mean NaN.
@@ -114,11 +116,11 @@ def _profile_bins(n: int, dim: int) -> int:
 def slab_interfaces(x, rho, box=1.0, rho_t=2.0 / 3.0, n_bins=None, dim=2):
     """The two interfaces of a liquid slab normal to x: (x_rise, x_fall), NaN if none.
 
-    The per-particle density (SPH rho_i, sheet §2) is averaged in ``n_bins`` equal bins of x
-    (:func:`binned_profile`; default about one bin per mean particle spacing, N^(1/dim), 8 to
+    The per-particle density (SPH rho_i, docs/equations.md §2) is averaged in ``n_bins`` equal bins
+    of x (:func:`binned_profile`; default about one bin per mean particle spacing, N^(1/dim), 8 to
     64; an empty bin counts as vapour). The slab is the longest periodic run of bins above
-    ``rho_t`` (= rho_c, the sheet §9 phase threshold); each interface is where the profile
-    crosses ``rho_t``, linearly interpolated between the bin centres on either side. The
+    ``rho_t`` (= rho_c, the docs/equations.md §9 phase threshold); each interface is where the
+    profile crosses ``rho_t``, linearly interpolated between the bin centres on either side. The
     liquid occupies (x_rise, x_fall) taken in increasing x modulo ``box`` (so x_fall < x_rise
     when the slab straddles x = 0). Both are NaN when no bin, or every bin, is liquid.
     """
@@ -178,7 +180,8 @@ def bulk_phases(
     - `pos` [N, d], `rho`, `T`, `P`, `h`, `mass` [N]: particle positions, SPH densities,
       temperatures, pressures (the engine's, Eq. 11), support radii and masses.
     - `box`: periodic box side; `axis`: the axis normal to the slab.
-    - `rho_t`: phase threshold (rho_c, sheet §9) for the interfaces and the liquid fraction.
+    - `rho_t`: phase threshold (rho_c, docs/equations.md §9) for the interfaces and the liquid
+    fraction.
     - `margin`: a phase's bulk is its region's particles farther than ``margin`` times the
       region's median support radius from the nearest interface, but the cut is capped at
       (1 - ``core``) of the region's half-width, so at least its central ``core`` fraction
@@ -193,13 +196,13 @@ def bulk_phases(
     **Returns:** a dict of floats (NaN for an empty bulk, and for everything but the liquid
     fraction when no slab is found):
     - ``x_rise, x_fall``: the interfaces; ``phi_liq``: the slab's width over ``box``;
-    - ``x_liq``: the liquid *mass* fraction, particles with rho_i > rho_t (the sheet §9
+    - ``x_liq``: the liquid *mass* fraction, particles with rho_i > rho_t (the docs/equations.md §9
       label; interfacial particles count by their own density); ``x_liq_slab``: the mass
       fraction between the interfaces;
-    - per phase (``liq``, ``vap``): ``n_bulk_*`` (count), ``rho_*`` (median density, sheet
-      §9), ``T_*`` (mean temperature), ``P_*`` (median pressure), ``mu_*`` (median of
-      g(rho_i, T_i), the vdW chemical potential per unit mass, sheet §6), ``rho_coh_*``
-      (median rho_bar; NaN without ``rho_coh``) and ``cut_*`` (the distance cut used).
+    - per phase (``liq``, ``vap``): ``n_bulk_*`` (count), ``rho_*`` (median density,
+      docs/equations.md §9), ``T_*`` (mean temperature), ``P_*`` (median pressure), ``mu_*`` (median
+      of g(rho_i, T_i), the vdW chemical potential per unit mass, docs/equations.md §6),
+      ``rho_coh_*`` (median rho_bar; NaN without ``rho_coh``) and ``cut_*`` (the distance cut used).
     """
     pos = np.asarray(pos, dtype=np.float64)
     rho, T, P, h, mass = (np.asarray(v, dtype=np.float64) for v in (rho, T, P, h, mass))

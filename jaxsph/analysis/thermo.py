@@ -1,4 +1,5 @@
-"""van der Waals phase diagram and the analytic conduction profile, in numpy (sheet §6, §8).
+"""van der Waals phase diagram and the analytic conduction profile, in numpy
+(docs/equations.md §6, §8).
 
 Reduced units of the paper by default (a = 2, b = 1/2, k = 1; T_c = 32/27, rho_c = 2/3):
 
@@ -34,12 +35,14 @@ __all__ = [
 
 
 def gibbs(rho, T, a=2.0, b=0.5, k_B=1.0):
-    """Specific Gibbs energy g = -kT ln[(1 - b rho)/rho] + kT/(1 - b rho) - 2 a rho (sheet §6)."""
+    """Specific Gibbs energy g = -kT ln[(1 - b rho)/rho] + kT/(1 - b rho) - 2 a rho
+    (docs/equations.md §6)."""
     return -k_B * T * np.log((1.0 - b * rho) / rho) + k_B * T / (1.0 - b * rho) - 2.0 * a * rho
 
 
 def spinodal_densities(T, a=2.0, b=0.5, k_B=1.0):
-    """Roots (rho_low, rho_high) of k T = 2 a rho (1 - b rho)^2 (sheet §6); NaN above T_c.
+    """Roots (rho_low, rho_high) of k T = 2 a rho (1 - b rho)^2 (docs/equations.md §6); NaN above
+    T_c.
 
     With x = b rho and c = k T b / (2a) the condition is x (1 - x)^2 = c, a cubic solved in
     closed (trigonometric) form: y = 1 - x = 1/3 + (2/3) cos(theta/3 - 2 pi j/3),
@@ -138,7 +141,7 @@ def _binodal_scalar(T, a, b, k_B):
 
 
 def binodal(T, a=2.0, b=0.5, k_B=1.0):
-    """Coexistence (rho_vap, rho_liq, P_sat) by Maxwell construction (sheet §6).
+    """Coexistence (rho_vap, rho_liq, P_sat) by Maxwell construction (docs/equations.md §6).
 
     **Arguments:** T scalar or array (0 < T; NaN is returned above T_c, the critical point at
     T_c); a, b, k_B the vdW constants. **Returns:** floats for a scalar T, else arrays.
@@ -173,7 +176,8 @@ def spinodal_curve(n=200, t_min=0.5, a=2.0, b=0.5, k_B=1.0):
 
 
 def lever_rule(rho0, T, a=2.0, b=0.5, k_B=1.0):
-    """Liquid (volume fraction, mass fraction) at mean density rho0 (sheet §6 lever rule).
+    """Liquid (volume fraction, mass fraction) at mean density rho0 (docs/equations.md §6 lever
+    rule).
 
     phi = (rho0 - rho_v)/(rho_l - rho_v), x = phi rho_l / rho0, each clipped to [0, 1]
     (single phase outside the binodal); NaN above T_c. Interfaces are neglected.
@@ -207,7 +211,7 @@ def conduction_profile(x, t, T_l=0.8, T_r=1.0, chi=1.0 / 150.0, n_images=5):
 
     T = T_l + (dT/2) sum_n {erf[(x - 1/2 - n)/(2 sqrt(chi t))] - erf[(x - 1 - n)/(2 sqrt(chi t))]},
     dT = T_r - T_l, hot slab (1/2, 1) at t = 0, box L = 1. n_images = 5 is exact to 1e-10 for
-    t <= 50 (sheet §8). At t = 0 the initial step is returned.
+    t <= 50 (docs/equations.md §8). At t = 0 the initial step is returned.
     """
     x = np.asarray(x, dtype=np.float64)
     if t <= 0.0:
@@ -219,7 +223,7 @@ def conduction_profile(x, t, T_l=0.8, T_r=1.0, chi=1.0 / 150.0, n_images=5):
 
 
 def conduction_profile_fourier(x, t, T_l=0.8, T_r=1.0, chi=1.0 / 150.0, n_modes=2001):
-    """Fourier form of conduction_profile (sheet §8), truncated at m <= n_modes.
+    """Fourier form of conduction_profile (docs/equations.md §8), truncated at m <= n_modes.
 
     T = (T_l + T_r)/2 - (2 dT/pi) sum_{m odd} sin(2 pi m x)/m exp(-4 pi^2 m^2 chi t)
     """

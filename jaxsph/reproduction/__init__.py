@@ -1,10 +1,11 @@
-"""Reproduction of Pütz & Nielaba, PRE 91, 032303 (2015) at a chosen scale (issue #4).
+"""Reproduction of Pütz & Nielaba, PRE 91, 032303 (2015) at a chosen scale.
 
 The paper's experiments, each an ordinary ``jaxsph run`` of a registered scene
 (:func:`jaxsph.run.run_scene`), compared with the paper's numbers in a Markdown report:
 
-- **conduction** (Sec. III A, sheet §8): the static slab (rho0 = 1.5, T 0.8 | 1.0), with and
-  without the thermostat; binned T(x) against the analytic two-interface solution per N;
+- **conduction** (Sec. III A, docs/equations.md §8): the static slab (rho0 = 1.5,
+  T 0.8 | 1.0), with and without the thermostat; binned T(x) against the analytic
+  two-interface solution per N;
 - **spinodal decomposition** (Sec. III B) at rho0 = 0.5 quenched to T0: T0 = 0.8 with and
   without thermostat (t_D, Table I exponents, late T, late phase densities against the
   binodal) and the quench sweep with thermostat (t_D, t_xi, t_x against the quench depth,

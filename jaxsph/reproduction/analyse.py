@@ -1,4 +1,5 @@
-"""Derived quantities of the experiments, computed from their run directories (sheet §8, §9).
+"""Derived quantities of the experiments, computed from their run directories
+(docs/equations.md §8, §9).
 
 Everything is read from ``series.csv`` (one row per output) and, where particles are needed
 (liquid clusters, bulk phases, conduction profiles), from the snapshots; the t_D / t_xi markers
@@ -61,8 +62,9 @@ def liquid_clusters(pos, rho, h, box=1.0, rho_t=RHO_C, min_size=3):
 def bulk_phases(pos, rho, T, n_ngb, mass, dim=2, box=1.0, rho_t=RHO_C, a=2.0, b=0.5, k_B=1.0):
     """Phase statistics of the particles farther than their support radius from the other phase.
 
-    h_i = (n_ngb m / (V_d rho_i))^(1/d) (fixed kernel mass, sheet §3). Returns the counts,
-    median densities, mean temperatures and EOS pressures (Eq. 11) of bulk liquid and vapour.
+    h_i = (n_ngb m / (V_d rho_i))^(1/d) (fixed kernel mass, docs/equations.md §3). Returns the
+    counts, median densities, mean temperatures and EOS pressures (Eq. 11) of bulk liquid and
+    vapour.
     """
     rho, T = np.asarray(rho, np.float64), np.asarray(T, np.float64)
     liq = rho > rho_t
@@ -82,7 +84,7 @@ def bulk_phases(pos, rho, T, n_ngb, mass, dim=2, box=1.0, rho_t=RHO_C, a=2.0, b=
 def phase_balance(a: dict[str, Any], rho0: float = 0.5) -> dict[str, float]:
     """Late phase split against the lever rule, and the pressures of both phases.
 
-    ``lever_liquid_fraction`` (sheet §6) against the run's ``liquid_fraction_end``;
+    ``lever_liquid_fraction`` (docs/equations.md §6) against the run's ``liquid_fraction_end``;
     ``split_rho_vap``, the vapour density volume conservation forces at the measured split
     and liquid density; ``late_P_liq``, ``late_P_vap``, the EOS pressures of the late medians,
     against ``P_sat``. Equal pressures above P_sat with a split short of the lever rule mean
@@ -173,7 +175,8 @@ def _interval_fits(a, t, xi_l, xi_v, demixed):
 
 
 def analyse_spinodal(rec: Record) -> dict[str, Any]:
-    """Markers, growth-law fits and late-time statistics of one spinodal run (sheet §9)."""
+    """Markers, growth-law fits and late-time statistics of one spinodal run
+    (docs/equations.md §9)."""
     s = {k: np.asarray(v, np.float64) for k, v in rec.series.items()}
     t = s["time"]
     p = rec.params
@@ -200,7 +203,8 @@ def analyse_spinodal(rec: Record) -> dict[str, Any]:
 
 
 def conduction_errors(rec: Record, n_bins: int = 50) -> dict[str, Any]:
-    """Binned T(x) of every snapshot against the analytic two-interface solution (sheet §8).
+    """Binned T(x) of every snapshot against the analytic two-interface solution
+    (docs/equations.md §8).
 
     Returns arrays ``t``, ``mae`` (mean |T - T_exact| over the bins), ``offset`` (mean of
     T - T_exact) and the first snapshot's mean density, its spread and mean T.

@@ -1,9 +1,9 @@
-"""The paper's numbers (Pütz & Nielaba, PRE 91, 032303 (2015); physics sheet §10).
+"""The paper's numbers (Pütz & Nielaba, PRE 91, 032303 (2015); docs/equations.md §10).
 
 Constants quoted from the text, Table I (T0 = 0.8), Table II (thermostat, rho0 = 0.5) and the
 Fig. 10 power-law fits against the quench depth eps = 1 - T0/T_c, plus the two values inferred
 from them (t_D from the Fig. 10 law, t_xi from the start of the Table II fit intervals) and the
-energy-balance temperature of the run without thermostat (sheet §6).
+energy-balance temperature of the run without thermostat (docs/equations.md §6).
 """
 
 from __future__ import annotations
@@ -18,7 +18,8 @@ T_C, RHO_C, P_C = critical_point()
 
 #: Demixing time at T0 = 0.8, the same with and without thermostat (Sec. III B1).
 PAPER_T_D_08 = 0.31
-#: Mean temperature at t = 20 without thermostat (Sec. III B1) and the energy balance (sheet §6).
+#: Mean temperature at t = 20 without thermostat (Sec. III B1) and the energy balance
+#: (docs/equations.md §6).
 PAPER_T_NT = 1.1
 ENERGY_BALANCE_T_NT = 1.108
 #: Fig. 10 fits (exponent, stderr) against eps (T0 = 1.1 excluded); the t_x value is unresolved.
@@ -96,7 +97,7 @@ def paper_rows(T0: float, thermostat: bool):
 
 
 def energy_balance_temperature(u_mean: float, rho0: float = 0.5, a=2.0, b=0.5, k_B=1.0) -> float:
-    """Final T of a two-phase state with mean specific energy ``u_mean`` (sheet §6).
+    """Final T of a two-phase state with mean specific energy ``u_mean`` (docs/equations.md §6).
 
     u_mean = k T - a <rho>_m (Eq. 12) with <rho>_m the mass-averaged density of the lever-rule
     state at T (rho0 itself outside the binodal). Kinetic and interface energies are neglected.

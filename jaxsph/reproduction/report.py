@@ -151,7 +151,7 @@ def write_report(
         L += ["**Runs cut short:**", ""] + [f"- `{n}`: {m}" for n, m in stopped.items()] + [""]
     L += [
         "Differences are ours − paper (relative). Paper values marked *Fig. 10 fit* or *Table II "
-        "start* are inferred (sheet §10, §12.7), not quoted numbers.",
+        "start* are inferred (docs/equations.md §10, §12, item 7), not quoted numbers.",
         "",
         "## Main table",
         "",
@@ -172,7 +172,7 @@ def write_report(
         )
     L += remarks(analyses, scale, rows)
     if conduction:
-        L += ["## Conduction test (Sec. III A, sheet §8)", ""]
+        L += ["## Conduction test (Sec. III A, docs/equations.md §8)", ""]
         L.append(
             md_table(
                 [

@@ -18,7 +18,7 @@ from jaxsph.scenes.spinodal import PAPER_T0S
 
 @dataclasses.dataclass(frozen=True)
 class ConductionPlan:
-    """The static conduction test (sheet §8) at each of ``n_values`` resolutions."""
+    """The static conduction test (docs/equations.md §8) at each of ``n_values`` resolutions."""
 
     dim: int
     n_values: tuple[int, ...]
@@ -38,7 +38,7 @@ class ConductionPlan:
 
 @dataclasses.dataclass(frozen=True)
 class SpinodalPlan:
-    """One resolution of the spinodal runs (rho0 = 0.5 quenched to T0; sheet §9, §10).
+    """One resolution of the spinodal runs (rho0 = 0.5 quenched to T0; docs/equations.md §9, §10).
 
     Outputs every ``out_every``, coarsened to a multiple of it so that a run has at most
     ``max_outputs`` (every output is a snapshot); ``snapshot_times`` are the density slices

@@ -281,7 +281,7 @@ def _sweep_rows(analyses: dict[str, dict], sweep: dict | None) -> list[list[str]
             rows.append(
                 [
                     label,
-                    pm(p, pe) + (" (unresolved, sheet §12.7)" if key == "t_x" else ""),
+                    pm(p, pe) + (" (unresolved: docs/equations.md §12)" if key == "t_x" else ""),
                     pm(f.exponent, f.exponent_stderr)
                     if f
                     else f"– ({sweep[f'n_{key}']} point(s), need 3)",

@@ -5,7 +5,8 @@ in a vapour of density ``rho_vapour`` move towards each other at ±``v_impact`` 
 periodic box they meet at x = L/2 and at x = 0: a symmetric head-on collision whose shock
 compresses the liquid. The van der Waals pressure ρkT/(1 - bρ) (paper Eq. 12) diverges as
 ρ -> 1/b, so a well-resolved shock stays below 1/b; the run stops with a one-line error naming
-step, time and particles if any density reaches it (a stability case of issue #10).
+step, time and particles if any density reaches it (a case of the stability matrix,
+docs/accuracy.md).
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Thermal-conduction test scenes (physics sheet §8; paper Sec. III A, Fig. 1 and 2).
+"""Thermal-conduction test scenes (docs/equations.md §8; paper Sec. III A, Fig. 1 and 2).
 
 A homogeneous liquid at rho0 = 1.5 on a glass, hot on one half of the box: T_left = 0.8 for
 x < L/2, T_right = 1.0 for x > L/2. Internal energies are set from the *nominal* density,

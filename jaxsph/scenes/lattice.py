@@ -77,7 +77,8 @@ def coexisting_slab(
     jitter: float = 0.1,
     seed: int = 0,
 ):
-    """A liquid slab in its vapour with the *exact* nominal phase densities (sheet §13 set-up).
+    """A liquid slab in its vapour with the *exact* nominal phase densities (docs/equations.md §13
+    set-up).
 
     Like :func:`slab`, a cell-centred lattice fills the slab (normal to x, centred at
     box/2) and another the vapour, each rounded to whole cells for about ``n`` equal-mass

@@ -1,14 +1,15 @@
-"""Liquid–vapour coexistence scene: a flat liquid slab in its vapour (physics sheet §13, §6).
+"""Liquid–vapour coexistence scene: a flat liquid slab in its vapour (docs/equations.md §13, §6).
 
 The slab (normal to x, centred at L/2) and its vapour are two jittered lattices at the nominal
 densities ``rho_liq`` and ``rho_vap`` exactly (:func:`jaxsph.scenes.lattice.coexisting_slab`);
 the slab width follows from the lever rule for the mean density ``rho0``. Every particle
 starts at T0 (u_i = k T0 - a rho_i with the SPH density, as the spinodal scenes), the
-thermostat is on and kappa = 0.01 (sheet §10). ``rho_liq = 0`` / ``rho_vap = 0`` (the
+thermostat is on and kappa = 0.01 (docs/equations.md §10). ``rho_liq = 0`` / ``rho_vap = 0`` (the
 defaults) mean the Maxwell (binodal) densities at T0, computed by
-:func:`jaxsph.analysis.thermo.binodal` (1.457342 / 0.071696 at T0 = 0.8, sheet §6 table).
+:func:`jaxsph.analysis.thermo.binodal` (1.457342 / 0.071696 at T0 = 0.8, the table of
+docs/equations.md §6).
 
-- ``slab``: 2D default N = 3000, n_ngb = 30 (the sheet §13 measurement); 3D N = 6000,
+- ``slab``: 2D default N = 3000, n_ngb = 30 (the docs/equations.md §13 measurement); 3D N = 6000,
   n_ngb = 60. Scene keys: ``rho_liq``, ``rho_vap``, ``jitter`` (lattice jitter in units of
   the spacing) and ``bulk_margin`` (the bulk cut of :func:`series_row`, in support radii).
 
@@ -34,7 +35,7 @@ _SIZES = {
     3: {"n": 6000, "n_ngb": 60.0, "dt_max": 2e-3},
 }
 
-#: Columns :func:`series_row` adds to a slab run's series (sheet §13).
+#: Columns :func:`series_row` adds to a slab run's series (docs/equations.md §13).
 SERIES_COLUMNS = (
     "bulk_rho_liq",
     "bulk_rho_vap",
@@ -145,9 +146,9 @@ def series_row(
     ``rho_coh``: the cohesion option's long-range density rho_bar (None: the paper's model);
     then mu uses it and ``bulk_rho_coh_*`` are its bulk medians (NaN without it).
 
-    :func:`jaxsph.analysis.phases.bulk_phases` with the threshold rho_c = 1/(3b) (sheet §9)
-    and the cut ``bulk_margin`` support radii; ``x_liq`` is the mass fraction with
-    rho_i > rho_c, ``x_liq_slab`` the mass fraction between the interfaces and ``phi_liq``
+    :func:`jaxsph.analysis.phases.bulk_phases` with the threshold rho_c = 1/(3b)
+    (docs/equations.md §9) and the cut ``bulk_margin`` support radii; ``x_liq`` is the mass fraction
+    with rho_i > rho_c, ``x_liq_slab`` the mass fraction between the interfaces and ``phi_liq``
     the slab's volume fraction.
     """
     from jaxsph.analysis.phases import bulk_phases

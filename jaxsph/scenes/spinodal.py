@@ -1,7 +1,8 @@
-"""Spinodal-decomposition scenes (physics sheet §9, §10; paper Sec. III B).
+"""Spinodal-decomposition scenes (docs/equations.md §9, §10; paper Sec. III B).
 
 A homogeneous fluid at rho0 = 0.5 on a glass, quenched to T0: u_i = k T0 - a rho_i with the SPH
-density (``setup(..., T=T0)``), so every particle starts exactly at T0 (sheet open point 6).
+density (``setup(..., T=T0)``), so every particle starts exactly at T0
+(docs/equations.md §12, item 6).
 
 - ``spinodal``: one quench (T0 = 0.8, thermostat on; ``thermostat=false`` for the nt run).
 - ``default``: the embedded 2D default of ``jaxsph run`` (a few minutes on two CPU cores).
@@ -17,9 +18,9 @@ a resolution that runs on a laptop with the adaptive timestep (dt_max = 2e-3; af
 Eq. 13 Courant criterion binds at dt ~ 7e-4).
 
 The glass's relaxation is stopped at the paper's density noise, sigma_rho/rho = ``glass_noise``
-= 1.1e-3 by default (sheet §10; :func:`jaxsph.scenes.glass.glass`), since spinodal growth and so
-t_D start from that noise; ``glass_noise=0`` relaxes the glass fully (1.7e-4 in 2D at N = 2000,
-n_ngb = 30: the start of every run before this key existed).
+= 1.1e-3 by default (docs/equations.md §10; :func:`jaxsph.scenes.glass.glass`), since spinodal
+growth and so t_D start from that noise; ``glass_noise=0`` relaxes the glass fully (1.7e-4 in 2D at
+N = 2000, n_ngb = 30: the start of every run before this key existed).
 """
 
 from __future__ import annotations
@@ -32,7 +33,7 @@ from jaxsph.scenes.registry import Scene, SceneSetup, particle_mass, register, s
 #: The paper's quench temperatures (Table II).
 PAPER_T0S = (0.6, 0.7, 0.75, 0.8, 0.85, 0.9, 0.95, 1.0, 1.05, 1.1)
 
-#: The paper's glass noise sigma_rho/rho (sheet §10: 5.7e-4 absolute at rho0 = 0.5).
+#: The paper's glass noise sigma_rho/rho (docs/equations.md §10: 5.7e-4 absolute at rho0 = 0.5).
 PAPER_GLASS_NOISE = 1.1e-3
 
 #: The scene key every spinodal scene has: the glass's target sigma_rho/rho (0: fully relaxed).
