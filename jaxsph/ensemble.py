@@ -16,20 +16,24 @@ Typical use::
 
 from __future__ import annotations
 
-import math
+import functools
 from collections.abc import Sequence
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.experimental import multihost_utils
+from jax.sharding import Mesh, NamedSharding, PartitionSpec
+from jax.tree_util import tree_map
 
-from . import errors
+from . import host_loop
 from .config import Config, ConfigError, Params
+from .memory import check_search, search_estimate
 from .neighbours import NeighbourBuilder, Neighbours, NeighbourSpec, plan_blocks, quiet_jaxmd
 from .scan import make_chunk
 from .simulation import Simulation, setup
 from .sizing import grown_spec, widened_spec
-from .step import Carry, make_dynamic_step, make_static_step, neighbour_trouble
+from .step import Carry, make_dynamic_step, make_static_step
 
 
 class Ensemble:
@@ -39,22 +43,66 @@ class Ensemble:
     ``run_steps(carry, params, n)``: exactly ``n`` steps of every member, pure and
     differentiable; ``sim``: the single-member :class:`~jaxsph.simulation.Simulation` with the
     same spec (a member's carry runs on it unbatched, and its checkpoint restarts as a run).
+
+    ``devices``: the devices the members are spread over (default: every device of every
+    process, ``jax.devices()``; a number picks the first that many). With more than one, the
+    member axis is sharded over a one-axis :class:`jax.sharding.Mesh` ("members") and each
+    device runs its block of members in one compiled program (``shard_map``); a member count
+    the device count does not divide is padded with copies of the last member, which never
+    show in the outputs. With one device the chunk is the plain ``jit(vmap)``.
     """
 
-    def __init__(self, cfg: Config, spec: NeighbourSpec, n: int, size: int):
+    batched = True
+
+    def __init__(self, cfg: Config, spec: NeighbourSpec, n: int, size: int, devices=None):
         self.cfg, self.spec, self.n, self.size = cfg, spec, n, size
+        self.devices = _pick_devices(devices)
         self.sim = Simulation(cfg, spec, n)
         self.builder = NeighbourBuilder(spec, n, cfg.dim)
         make = make_static_step if cfg.fixed_particles else make_dynamic_step
         self.step = make(cfg, self.builder, batched=True)
         self._chunks = {}
 
+    @property
+    def mesh(self) -> Mesh:
+        """The one-axis ("members") mesh of :attr:`devices`."""
+        return Mesh(np.asarray(self.devices), ("members",))
+
+    @property
+    def padded_size(self) -> int:
+        """Members including the padding: the next multiple of the device count."""
+        d = len(self.devices)
+        return -(-self.size // d) * d
+
+    def chunk_program(self, n_steps: int):
+        """The compiled chunk of ``n_steps`` steps on padded, member-sharded global arrays
+        (carry [padded_size], params [padded_size], t_target); what :meth:`chunk_fn` runs."""
+        key = ("program", n_steps)
+        if key not in self._chunks:
+            chunk = jax.vmap(make_chunk(self.step, n_steps, batched=True), in_axes=(0, 0, None))
+            if len(self.devices) > 1:
+                rows = PartitionSpec("members")
+                specs = (rows, rows, PartitionSpec())
+                chunk = jax.shard_map(chunk, mesh=self.mesh, in_specs=specs, out_specs=rows)
+            self._chunks[key] = jax.jit(chunk)
+        return self._chunks[key]
+
     def chunk_fn(self, n_steps: int):
-        """The jitted ensemble chunk of ``n_steps`` steps (compiled once per length)."""
-        if n_steps not in self._chunks:
-            chunk = make_chunk(self.step, n_steps, batched=True)
-            self._chunks[n_steps] = jax.jit(jax.vmap(chunk, in_axes=(0, 0, None)))
-        return self._chunks[n_steps]
+        """The ensemble chunk of ``n_steps`` steps (compiled once per length) on host-side
+        batched carries [size]: pads, shards, runs :meth:`chunk_program` and returns the real
+        members (gathered from every process under ``jax.distributed``)."""
+        program = self.chunk_program(n_steps)
+        if len(self.devices) == 1:
+            return program
+
+        def run(carry: Carry, params: Params, t_target) -> Carry:
+            sharding = NamedSharding(self.mesh, PartitionSpec("members"))
+            put = functools.partial(_global, sharding=sharding, pad=self.padded_size)
+            t = jax.device_put(jnp.asarray(t_target), NamedSharding(self.mesh, PartitionSpec()))
+            out = program(tree_map(put, carry), tree_map(put, params), t)
+            return tree_map(lambda x: jnp.asarray(_gathered(x)[: self.size]), out)
+
+        return run
 
     def run_steps(self, carry: Carry, params: Params, n_steps: int) -> Carry:
         """Exactly ``n_steps`` steps of every member; differentiable in ``params`` [B]."""
@@ -63,9 +111,27 @@ class Ensemble:
         return jax.vmap(chunk, in_axes=(0, 0, None))(carry, params, t)
 
     def fresh_neighbours(self, carry: Carry) -> Neighbours:
-        """Lists for every member at its current state, one jax-md capacity for all."""
+        """Lists for every member at its current state, one jax-md capacity for all; refused
+        in one line (:func:`jaxsph.memory.guard_search`) when the rebuild cannot fit."""
         states = [member(carry, b).state for b in range(self.size)]
+        _guard_batch(self.cfg, self.spec, states)
         return _common_neighbours(self.builder, states)
+
+    def resized(self, spec: NeighbourSpec) -> Ensemble:
+        """This ensemble (same members and devices) with neighbour spec ``spec``."""
+        return Ensemble(self.cfg, spec, self.n, self.size, self.devices)
+
+    def grown(self, out: Carry, members: Sequence[int]) -> Ensemble:
+        """A larger common spec after ``members`` of ``out`` reported neighbour trouble."""
+        specs = [
+            grown_spec(self.cfg, self.spec, member(out, b).nbrs, member(out, b).state)
+            for b in members
+        ]
+        return _resized(self, specs)
+
+    def widened(self, carry: Carry, b: int) -> Ensemble:
+        """More room in every list after member ``b`` failed its h solve."""
+        return _resized(self, [widened_spec(self.spec, member(carry, b).nbrs, self.n)])
 
 
 def ensemble_params(cfg: Config, size: int, dtype=None, **values) -> Params:
@@ -88,12 +154,15 @@ def ensemble_params(cfg: Config, size: int, dtype=None, **values) -> Params:
     return Params(**leaves)
 
 
-def setup_ensemble(cfg: Config, pos, mass, *, size=None, T=None, u=None, vel=None, dtype=None):
+def setup_ensemble(
+    cfg: Config, pos, mass, *, size=None, T=None, u=None, vel=None, dtype=None, devices=None
+):
     """Initial states of an ensemble and its :class:`Ensemble`.
 
     **Arguments:** ``pos`` [N, d] (shared) or [B, N, d]; ``mass`` scalar, [N] or [B, N];
     ``T`` / ``u`` / ``vel`` shared or per member (a leading axis of length B; a length-B
-    sequence of scalars for ``T``). ``size`` is B when nothing else says it.
+    sequence of scalars for ``T``). ``size`` is B when nothing else says it. ``devices``: see
+    :class:`Ensemble` (default: all of them).
 
     **Returns:** ``(ens, carry)``, ``carry`` a :class:`~jaxsph.step.Carry` with leaves [B, ...].
     """
@@ -114,7 +183,7 @@ def setup_ensemble(cfg: Config, pos, mass, *, size=None, T=None, u=None, vel=Non
         )
     spec = _common_spec(cfg, [s for s, _ in members], [c.nbrs for _, c in members])
     states = [c.state for _, c in members]
-    ens = Ensemble(cfg, spec, states[0].n, size)
+    ens = Ensemble(cfg, spec, states[0].n, size, devices)
     nbrs = _common_neighbours(ens.builder, states)
     return ens, Carry(_stack(states), nbrs, _stack([c.status for _, c in members]))
 
@@ -125,47 +194,36 @@ def member(carry: Carry, b: int) -> Carry:
 
 
 def advance_ensemble(
-    ens: Ensemble, carry: Carry, params: Params, t_target: float, *, steps_per_chunk=None
+    ens: Ensemble,
+    carry: Carry,
+    params: Params,
+    t_target: float,
+    *,
+    steps_per_chunk=None,
+    retries: int = 2,
+    max_grows: int = 8,
 ):
-    """Run every member to ``t_target`` (one compiled call per chunk); redo a chunk for all
-    members with a larger common spec when any member's list overflowed; raise
-    :class:`~jaxsph.errors.SimulationError` naming the member when one fails.
+    """Run every member to ``t_target`` (one compiled call per chunk) with the host loop of
+    :func:`jaxsph.simulation.advance` (:mod:`jaxsph.host_loop`): a chunk is redone for all
+    members with a larger common spec when any member's list overflowed (the new lists pass
+    the memory guard), a list still overflowing after ``max_grows`` enlargements in a row
+    stops with :class:`~jaxsph.errors.NeighbourListError`, an h-solve failure is retried
+    ``retries`` times with wider lists, and any other failure raises
+    :class:`~jaxsph.errors.SimulationError` naming the member (``err.member``).
 
     **Returns:** ``(ens, carry)``; ``ens`` may be re-sized.
     """
-    dt_max = float(jnp.max(params.dt_max))
     if steps_per_chunk is None:
-        remaining = t_target - float(jnp.min(carry.state.time))
-        steps_per_chunk = max(1, min(2000, math.ceil(remaining / dt_max * (1 + 1e-9))))
-    target = jnp.asarray(t_target, carry.state.time.dtype)
-    redos = 0
-    while bool(jnp.any(carry.state.time < target)):
-        out = ens.chunk_fn(steps_per_chunk)(carry, params, target)
-        trouble = np.asarray(neighbour_trouble(out.nbrs))
-        if trouble.any():
-            specs = [
-                grown_spec(ens.cfg, ens.spec, member(out, b).nbrs, member(out, b).state)
-                for b in np.flatnonzero(trouble)
-            ]
-            ens = _resized(ens, specs)
-            carry = carry._replace(nbrs=ens.fresh_neighbours(carry))
-            continue
-        codes = np.asarray(out.status.code)
-        if (codes & errors.H_SOLVE).any() and redos < 2:
-            redos += 1
-            b = int(np.flatnonzero(codes & errors.H_SOLVE)[0])
-            ens = _resized(ens, [widened_spec(ens.spec, member(carry, b).nbrs, ens.n)])
-            carry = carry._replace(nbrs=ens.fresh_neighbours(carry))
-            continue
-        for b in np.flatnonzero(codes):
-            try:
-                errors.raise_if_failed(member(out, int(b)).status)
-            except errors.SimulationError as err:
-                err.args = (f"ensemble member {int(b)}: {err}",)
-                err.member = int(b)
-                raise
-        carry = out
-    return ens, carry
+        steps_per_chunk = host_loop.chunk_length(carry, t_target, float(jnp.max(params.dt_max)))
+    return host_loop.run_to(
+        ens,
+        carry,
+        params,
+        t_target,
+        steps_per_chunk=steps_per_chunk,
+        retries=retries,
+        max_grows=max_grows,
+    )
 
 
 # ---------------------------------------------------------------------------------------------
@@ -246,7 +304,7 @@ def _resized(ens: Ensemble, specs: Sequence[NeighbourSpec]) -> Ensemble:
         short_k_max=short.short_k_max,
         short_blocks=short.short_blocks,
     )
-    return Ensemble(ens.cfg, spec, ens.n, ens.size)
+    return ens.resized(spec)
 
 
 def _common_neighbours(builder: NeighbourBuilder, states) -> Neighbours:
@@ -264,3 +322,41 @@ def _common_neighbours(builder: NeighbourBuilder, states) -> Neighbours:
             )
         extra = max(16, 2 * extra)
     raise RuntimeError("could not size a common neighbour list for the ensemble")
+
+
+def _pick_devices(devices) -> tuple:
+    """The devices of an ensemble: all (None), the first ``devices`` (an int) or those given."""
+    every = jax.devices()
+    if devices is None:
+        return tuple(every)
+    if isinstance(devices, int):
+        if not 1 <= devices <= len(every):
+            raise ConfigError(f"invalid devices = {devices}: {len(every)} available")
+        return tuple(every[:devices])
+    return tuple(devices)
+
+
+def _global(x, *, sharding: NamedSharding, pad: int):
+    """Host array ``x`` [B, ...] padded to ``pad`` rows with copies of its last row, as a
+    global array sharded by ``sharding`` (each process supplies its own devices' rows)."""
+    x = np.asarray(x)
+    if x.shape[0] < pad:
+        x = np.concatenate([x, np.repeat(x[-1:], pad - x.shape[0], axis=0)])
+    return jax.make_array_from_callback(x.shape, sharding, lambda index: x[index])
+
+
+def _gathered(x) -> np.ndarray:
+    """Every row of a member-sharded global array on this host (from all processes)."""
+    if x.is_fully_addressable:
+        return np.asarray(x)
+    return np.asarray(multihost_utils.process_allgather(x, tiled=True))
+
+
+def _guard_batch(cfg: Config, spec: NeighbourSpec, states) -> None:
+    """The memory guard for the lists of a batch: the members' jax-md rebuilds run one at a
+    time while the lists already built are held (int32, N x K each), so the peak is the
+    largest rebuild plus the other members' lists."""
+    est = [search_estimate(s.pos, spec, cfg.dim, s.pos.dtype) for s in states]
+    worst = max(range(len(est)), key=lambda b: est[b].bytes)
+    held = sum(4 * e.n * e.neighbours for b, e in enumerate(est) if b != worst)
+    check_search(est[worst]._replace(bytes=est[worst].bytes + held), cfg.memory_limit_gb)

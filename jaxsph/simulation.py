@@ -8,12 +8,10 @@ differentiable run (see :mod:`jaxsph.differentiable` for long, checkpointed grad
 
 from __future__ import annotations
 
-import math
-
 import jax
 import jax.numpy as jnp
 
-from . import eos, errors
+from . import eos, errors, host_loop
 from .config import Config, ConfigError, Params
 from .memory import guard_search
 from .neighbours import NeighbourBuilder, Neighbours, NeighbourSpec
@@ -25,7 +23,6 @@ from .step import (
     initial_rates,
     make_dynamic_step,
     make_static_step,
-    neighbour_trouble,
     refresh_eos,
 )
 
@@ -147,7 +144,7 @@ def setup(cfg: Config, pos, mass, *, vel=None, u=None, T=None, ids=None, dtype=N
         ids=ids,
         time=jnp.zeros((), dtype),
         step=jnp.zeros((), jnp.int32),
-        dt=jnp.asarray(cfg.dt_max, dtype),
+        dt=params.dt_max,
     )
     state = jax.jit(refresh_eos)(state, params)
     state = initial_rates(cfg, state, nbrs, params)
@@ -178,43 +175,14 @@ def advance(
     """
     cfg = sim.cfg
     if steps_per_chunk is None:
-        remaining = t_target - float(carry.state.time)
-        steps_per_chunk = max(1, min(2000, math.ceil(remaining / cfg.dt_max * (1 + 1e-9))))
-    params = cfg.params(carry.state.time.dtype)
-    target = jnp.asarray(t_target, carry.state.time.dtype)
-    redos = grows = 0
-    while float(carry.state.time) < float(target):  # compare in the run's dtype (float32)
-        out = sim.chunk_fn(steps_per_chunk)(carry, params, target)
-        if bool(neighbour_trouble(out.nbrs)):
-            grows += 1
-            if grows > max_grows:
-                _raise_runaway(out, grows - 1, sim)
-            sim = sim.grown(out.nbrs, out.state)
-            carry = carry._replace(nbrs=sim.fresh_neighbours(carry.state))
-            continue
-        grows = 0
-        code = int(out.status.code)
-        if code & errors.H_SOLVE and redos < retries:
-            redos += 1
-            sim = sim.widened(carry.nbrs)
-            carry = carry._replace(nbrs=sim.fresh_neighbours(carry.state))
-            continue
-        errors.raise_if_failed(out.status)
-        carry = out
-    return sim, carry
-
-
-def _raise_runaway(out: Carry, grows: int, sim: Simulation):
-    """Stop a run whose neighbour list overflows again and again (see :func:`advance`)."""
-    step, time = int(out.state.step), float(out.state.time)
-    raise errors.NeighbourListError(
-        f"the neighbour list still overflowed after {grows} enlargements (up to "
-        f"{sim.spec.k_max} neighbours per particle) in the chunk ending at step {step}, "
-        f"t = {time:.6g}: particles are piling up, which is a blow-up rather than a dense "
-        "phase; lower dt_max or check the initial state",
-        code=errors.NEIGHBOURS,
-        step=step,
-        time=time,
-        count=0,
-        particles=[],
+        steps_per_chunk = host_loop.chunk_length(carry, t_target, cfg.dt_max)
+    engine, carry = host_loop.run_to(
+        host_loop.SingleEngine(sim),
+        carry,
+        cfg.params(carry.state.time.dtype),
+        t_target,
+        steps_per_chunk=steps_per_chunk,
+        retries=retries,
+        max_grows=max_grows,
     )
+    return engine.sim, carry

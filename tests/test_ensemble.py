@@ -5,6 +5,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+import jaxsph
 from jaxsph import ensemble, integrate
 from jaxsph.config import Config, ConfigError
 from jaxsph.scenes.lattice import lattice
@@ -108,3 +109,28 @@ def test_bad_ensembles_are_refused_in_one_line():
         ensemble.ensemble_params(CFG, 2, alpha=[1.0, 2.0, 3.0])
     with pytest.raises(ConfigError, match="invalid ensemble parameter 'viscosity'"):
         ensemble.ensemble_params(CFG, 2, viscosity=[1.0, 2.0])
+
+
+def test_own_dt_max_from_the_first_step_on_both_paths():
+    """Δt_max has one source, ``params``: a member or a rollout with its own dt_max takes its
+    first step at that value, not at the set-up's ``cfg.dt_max`` (static conduction, fixed
+    steps: after 5 steps t = 5 dt_max to rounding), and each member equals the single run set
+    up with that dt_max to 1e-12."""
+    cfg = Config(dim=2, n_ngb=20, fixed_particles=True, fixed_dt=True, dt_max=1e-3)
+    pos = _pos(3)
+    u = 0.9 + 0.2 * (pos[:, 0] < 0.5)
+    dts = [1e-3, 4e-4]
+    ens, carry = ensemble.setup_ensemble(cfg, pos, 0.5 / len(pos), size=2, u=u)
+    out = ens.run_steps(carry, ensemble.ensemble_params(cfg, 2, dt_max=dts), 5)
+    assert np.asarray(out.state.time) == pytest.approx([5e-3, 2e-3], abs=1e-15)
+    sim, single = jaxsph.setup(cfg, pos, 0.5 / len(pos), u=u)
+    params = cfg.params()._replace(dt_max=jnp.asarray(dts[1]))
+    rolled = jaxsph.rollout(sim, single, params, 5, levels=0)
+    assert float(rolled.state.time) == pytest.approx(2e-3, abs=1e-15)
+    own = cfg.replace(dt_max=dts[1])
+    sim_own, start_own = jaxsph.setup(own, pos, 0.5 / len(pos), u=u)
+    alone = sim_own.run_steps(start_own, own.params(), 5)
+    leaves = jax.tree_util.tree_leaves
+    for got in (ensemble.member(out, 1), rolled):
+        for a, b in zip(leaves(got.state), leaves(alone.state), strict=True):
+            assert np.max(np.abs(np.asarray(a, float) - np.asarray(b, float))) <= 1e-12

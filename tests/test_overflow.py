@@ -1,10 +1,14 @@
-"""A run started with too small a neighbour capacity is redone, losing nothing."""
+"""A run started with too small a neighbour capacity is redone, losing nothing; the host
+loop's growth limit and memory guard hold for single runs and ensembles alike."""
 
 import numpy as np
+import pytest
 from jax.tree_util import tree_leaves as leaves
 
+import jaxsph
 from jaxsph import integrate
 from jaxsph.config import Config
+from jaxsph.scenes.lattice import lattice
 
 from ._systems import setup_system
 
@@ -20,3 +24,54 @@ def test_small_capacity_run_equals_ample_capacity_run():
     assert sim_s.spec.k_max >= sim.spec.k_max - 4  # it grew
     for a, b in zip(leaves(ample.state), leaves(redone.state), strict=True):
         np.testing.assert_allclose(np.asarray(b), np.asarray(a), rtol=0, atol=1e-12)
+
+
+# --- the host loop's guarantees, on the single-run and the ensemble path --------------------
+
+STATIC = Config(dim=2, n_ngb=20, fixed_particles=True, dt_max=2e-3)
+
+
+def _static_starts():
+    """Two members on different glasses (static conduction: the cheapest step to compile),
+    their single-run set-ups, and a deliberately narrow list (k_max = 8) for each path."""
+    pos = np.stack([lattice(12, 2, jitter=0.25, seed=s) for s in (1, 2)])
+    u = 0.9 + 0.2 * (pos[:, :, 0] < 0.5)
+    mass = 0.5 / pos.shape[1]
+    ens, carry = jaxsph.setup_ensemble(STATIC, pos, mass, u=u)
+    narrow_ens = jaxsph.Ensemble(STATIC, ens.spec.grown(k_max=8, blocks=()), ens.n, 2)
+    sim, single = jaxsph.setup(STATIC, pos[0], mass, u=u[0])
+    narrow_sim = jaxsph.Simulation(STATIC, sim.spec.grown(k_max=8, blocks=()), sim.n)
+    return (
+        (narrow_sim, single._replace(nbrs=narrow_sim.fresh_neighbours(single.state))),
+        (narrow_ens, carry._replace(nbrs=narrow_ens.fresh_neighbours(carry))),
+    )
+
+
+def test_max_grows_stops_both_paths_with_the_same_error():
+    """``max_grows = 0``: the first overflow (at step 0, before any step is taken) stops the
+    single run and the ensemble with NeighbourListError; one enlargement allowed, both finish
+    (the narrow list needs exactly one)."""
+    (sim, single), (ens, carry) = _static_starts()
+    params = jaxsph.ensemble_params(STATIC, 2)
+    with pytest.raises(jaxsph.NeighbourListError, match="after 0 enlargements") as one:
+        jaxsph.advance(sim, single, 0.01, max_grows=0)
+    with pytest.raises(jaxsph.NeighbourListError, match="ensemble member 0: .* after 0") as many:
+        jaxsph.advance_ensemble(ens, carry, params, 0.01, max_grows=0)
+    assert (one.value.step, many.value.step, many.value.member) == (0, 0, 0)
+    grown, out = jaxsph.advance(sim, single, 0.01, max_grows=1)
+    assert grown.spec.k_max > 8 and float(out.state.time) == pytest.approx(0.01, abs=1e-15)
+    grown, out = jaxsph.advance_ensemble(ens, carry, params, 0.01, max_grows=1)
+    assert grown.spec.k_max > 8 and np.allclose(np.asarray(out.state.time), 0.01, atol=1e-15)
+
+
+def test_memory_guard_refuses_the_regrowth_on_both_paths():
+    """The regrown lists are a fresh jax-md allocation: with a 1 kB limit the guard refuses
+    it in one line on both paths (the start was allocated before the limit applied)."""
+    (sim, single), (ens, carry) = _static_starts()
+    tight = STATIC.replace(memory_limit_gb=1e-6)
+    sim = jaxsph.Simulation(tight, sim.spec, sim.n)
+    ens = jaxsph.Ensemble(tight, ens.spec, ens.n, 2)
+    with pytest.raises(jaxsph.ConfigError, match="N = 144 needs about .* neighbour search"):
+        jaxsph.advance(sim, single, 0.01)
+    with pytest.raises(jaxsph.ConfigError, match="N = 144 needs about .* neighbour search"):
+        jaxsph.advance_ensemble(ens, carry, jaxsph.ensemble_params(tight, 2), 0.01)
