@@ -39,8 +39,7 @@ def _system(lam):
 def _energy_error(sim, carry, dt, t_end=0.1, chunk=50):
     """Max relative error of sum m (v^2/2 + u) over a run to ``t_end`` at fixed ``dt`` (one
     compiled chunk for every dt), and the relative momentum error at the end."""
-    params = sim.cfg.params()._replace(dt_max=jnp.asarray(dt))
-    carry = carry._replace(state=carry.state._replace(dt=jnp.asarray(dt)))
+    params = sim.cfg.params()._replace(dt_max=jnp.asarray(dt))  # the first step's too
     s0 = carry.state
     E0 = float(kinetic_energy(s0) + internal_energy_total(s0))
     p0 = np.asarray(jnp.sum(s0.mass[:, None] * s0.vel, axis=0))

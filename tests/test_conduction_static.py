@@ -87,8 +87,8 @@ def test_conduction_integration_is_second_order_in_dt():
     chunk = sim.chunk_fn(160)  # one compiled chunk; steps past t_end are skipped
     u_end = {}
     for dt in (0.08, 0.04, 0.02, 0.002):
-        start = carry._replace(state=carry.state._replace(dt=jnp.asarray(dt)))
-        out = chunk(start, params._replace(dt_max=jnp.asarray(dt)), jnp.asarray(t_end))
+        # the step takes its Δt_max from params, the first step too (no hand-set state.dt)
+        out = chunk(carry, params._replace(dt_max=jnp.asarray(dt)), jnp.asarray(t_end))
         assert int(out.status.code) == 0 and abs(float(out.state.time) - t_end) < 1e-12
         u_end[dt] = out.state.u
     err = [float(jnp.max(jnp.abs(u_end[dt] - u_end[0.002]))) for dt in (0.08, 0.04, 0.02)]

@@ -57,8 +57,8 @@ def _errors_against_reference(thermostat, dts, dt_ref, t_end):
     chunk, params = sim.chunk_fn(n_max), cfg.params()
     out = {}
     for dt in (*dts, dt_ref):
-        start = carry._replace(state=carry.state._replace(dt=jnp.asarray(dt)))
-        end = chunk(start, params._replace(dt_max=jnp.asarray(dt)), jnp.asarray(t_end))
+        # the step takes its Δt_max from params, the first step too (no hand-set state.dt)
+        end = chunk(carry, params._replace(dt_max=jnp.asarray(dt)), jnp.asarray(t_end))
         assert int(end.status.code) == 0 and abs(float(end.state.time) - t_end) < 1e-12
         assert not bool(integrate.neighbour_trouble(end.nbrs))
         out[dt] = end.state.u
