@@ -25,6 +25,8 @@ def test_every_scene_is_listed_with_default_first():
         "quench-sweep",
         "seed-sweep",
         "nucleation",
+        "droplet",
+        "coalescence",
     }
 
 

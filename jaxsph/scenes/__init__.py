@@ -2,6 +2,7 @@
 
 from jaxsph.scenes import collision as collision
 from jaxsph.scenes import conduction as conduction
+from jaxsph.scenes import droplet as droplet
 from jaxsph.scenes import slab as slab
 from jaxsph.scenes import spinodal as spinodal
 from jaxsph.scenes.registry import Scene as Scene
@@ -15,6 +16,7 @@ __all__ = [
     "SceneSetup",
     "collision",
     "conduction",
+    "droplet",
     "get_scene",
     "resolve",
     "scene_names",
