@@ -4,7 +4,8 @@ Each member gets the directory, snapshots, ``series.csv``, ``checkpoint.hdf5``, 
 report that :func:`jaxsph.run.run` would write; the members advance together to every output
 time (:func:`jaxsph.ensemble.advance_ensemble`). A member's checkpoint is a single run's on the
 ensemble's neighbour spec, so ``jaxsph run --restart`` continues the sweep member by member
-(equal to the batched continuation to rounding, not bitwise).
+(equal to the batched continuation to rounding, not bitwise). The members are sharded over
+all local devices, or the first ``devices`` of them (a Config key, ``devices=N``).
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+import jax
 import numpy as np
 
 from jaxsph import ensemble, run
@@ -53,6 +55,7 @@ def run_members(
         u=None if setups[0].u is None else np.stack([s.u for s in setups]),
         vel=None if setups[0].vel is None else np.stack([s.vel for s in setups]),
         dtype=dtype,
+        devices=local_devices(cfg.devices),
     )
     values = {k: [getattr(s.config, k) for s in setups] for k in _PARAM_FIELDS}
     params = ensemble.ensemble_params(cfg, len(setups), dtype, **values)
@@ -72,6 +75,15 @@ def run_members(
             run.write_run_info(ctx.outdir, ctx.scene, ctx.params, status="failed", message=str(err))
         raise
     return [run.finish(ctx, ensemble.member(carry, b)) for b, ctx in enumerate(ctxs)]
+
+
+def local_devices(count: int = 0) -> tuple:
+    """The first ``count`` of this process's devices (0: all of them), for a sweep's
+    ensemble; a one-line ConfigError when there are fewer."""
+    have = jax.local_devices()
+    if count > len(have):
+        raise ConfigError(f"invalid devices = {count}: this process has {len(have)}")
+    return tuple(have[: count or len(have)])
 
 
 def _common_config(setups):

@@ -110,6 +110,11 @@ class Config:
     - ``memory_limit_gb`` (None: the machine's available memory): a run whose jax-md neighbour
       search is estimated to need more is refused with a one-line error before it allocates
       (:mod:`jaxsph.memory`).
+
+    **Devices**:
+    - ``devices`` (0: all local devices): how many of this process's devices a batched
+      sweep's ensemble is sharded over (:class:`jaxsph.ensemble.Ensemble`); single runs use
+      one device.
     """
 
     dim: int = 3
@@ -151,6 +156,7 @@ class Config:
     capacity_multiplier: float = 1.15
     neighbour_blocks: int = 3
     memory_limit_gb: float | None = None
+    devices: int = 0
 
     def replace(self, **changes) -> Config:
         """A copy with ``changes`` applied (the dataclass is frozen)."""
@@ -246,6 +252,7 @@ class Config:
             _check(getattr(self, k) >= 1, k, getattr(self, k), ">= 1 (an integer)")
         limit = self.memory_limit_gb
         _check(limit is None or limit > 0, "memory_limit_gb", limit, "None or > 0 (GB)")
+        _check(self.devices >= 0, "devices", self.devices, ">= 0 (0: all local devices)")
         return self
 
 

@@ -107,6 +107,10 @@ CONFIG_DOCS = {
         "none or > 0",
         "refuse a run whose neighbour search needs more memory (GB; none: what is available)",
     ),
+    "devices": (
+        ">= 0",
+        "local devices a batched sweep's ensemble is sharded over (0: all of them)",
+    ),
 }
 
 #: Scene keys: name -> (allowed values, meaning).

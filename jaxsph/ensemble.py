@@ -82,8 +82,12 @@ class Ensemble:
             chunk = jax.vmap(make_chunk(self.step, n_steps, batched=True), in_axes=(0, 0, None))
             if len(self.devices) > 1:
                 rows = PartitionSpec("members")
+                # each device runs its members' vmapped chunk alone: no collective in the step
+                # (a branch taken by none of a device's members is skipped on that device)
                 specs = (rows, rows, PartitionSpec())
-                chunk = jax.shard_map(chunk, mesh=self.mesh, in_specs=specs, out_specs=rows)
+                chunk = jax.shard_map(
+                    chunk, mesh=self.mesh, in_specs=specs, out_specs=rows, check_vma=False
+                )
             self._chunks[key] = jax.jit(chunk)
         return self._chunks[key]
 
