@@ -52,8 +52,12 @@ __all__ = [
     "laplace_fit",
     "laplace_pressure",
     "mechanical_tension",
+    "mode_amplitude",
+    "neck_radius",
+    "oscillation_fit",
     "particle_stress",
     "pressure_tensor",
+    "rayleigh_lamb_omega",
     "stress_profile",
 ]
 
@@ -273,3 +277,76 @@ def laplace_fit(R, delta_P, dim, *, offset=False, weights=None):
         err = np.sqrt(np.diag(cov))
     c, c_err = (float(coef[1]), float(err[1])) if offset else (0.0, math.nan)
     return LaplaceFit(float(coef[0]), float(err[0]), c, c_err)
+
+
+# ---------------------------------------------------------------------------------------------
+# Droplet oscillation and coalescence
+
+
+def mode_amplitude(pos, rho, mass, box=1.0, rho_t=2.0 / 3.0, centre=None):
+    """The n = 2 shape amplitude of a droplet: (I_xx - I_yy) / (I_xx + I_yy) of the liquid
+    particles' second moments I_ab = sum m x_a x_b about the centre (rho_i > rho_t). A 2D disc
+    stretched to x (1 + ε), y / (1 + ε) has ((1 + ε)^2 - (1 + ε)^-2) / ((1 + ε)^2 + (1 + ε)^-2)
+    = tanh(2 ln(1 + ε)); a disc 0."""
+    pos = np.asarray(pos, dtype=np.float64)
+    rho, mass = np.asarray(rho, dtype=np.float64), np.asarray(mass, dtype=np.float64)
+    c = droplet_centre(pos, rho, box, rho_t) if centre is None else np.asarray(centre)
+    liq = rho > rho_t
+    dx = np.mod(pos[liq] - c + 0.5 * box, box) - 0.5 * box
+    Ixx, Iyy = np.sum(mass[liq] * dx[:, 0] ** 2), np.sum(mass[liq] * dx[:, 1] ** 2)
+    return float((Ixx - Iyy) / (Ixx + Iyy))
+
+
+def rayleigh_lamb_omega(sigma, R, rho_l, rho_v, n=2, dim=2):
+    """Inviscid angular frequency of mode n of a droplet of radius R (Rayleigh; Lamb):
+    2D ω² = n (n² - 1) σ / ((ρ_l + ρ_v) R³); 3D ω² = (n - 1) n (n + 1)(n + 2) σ /
+    (((n + 1) ρ_l + n ρ_v) R³)."""
+    if dim == 2:
+        w2 = n * (n * n - 1) * sigma / ((rho_l + rho_v) * R**3)
+    else:
+        w2 = (n - 1) * n * (n + 1) * (n + 2) * sigma / (((n + 1) * rho_l + n * rho_v) * R**3)
+    return math.sqrt(w2)
+
+
+def oscillation_fit(t, a):
+    """(ω, γ, amplitude, phase, offset) of a(t) = A e^{-γ t} cos(ω t + φ) + c by least
+    squares (scipy), started from the dominant FFT frequency of the detrended series."""
+    from scipy.optimize import curve_fit
+
+    t, a = np.asarray(t, dtype=np.float64), np.asarray(a, dtype=np.float64)
+    c0 = float(np.mean(a))
+    spec = np.abs(np.fft.rfft(a - c0))
+    freqs = np.fft.rfftfreq(len(t), d=float(np.mean(np.diff(t))))
+    w0 = 2 * np.pi * freqs[1 + int(np.argmax(spec[1:]))]
+
+    def model(t, A, g, w, phi, c):
+        return A * np.exp(-g * t) * np.cos(w * t + phi) + c
+
+    A0 = float(np.max(np.abs(a - c0)))
+    p, _ = curve_fit(model, t, a, p0=[A0, 0.1, w0, 0.0, c0], maxfev=20000)
+    A, g, w, phi, c = (float(v) for v in p)
+    if A < 0:
+        A, phi = -A, phi + math.pi
+    return abs(w), g, A, phi, c
+
+
+def neck_radius(pos, rho, mass, box=1.0, axis=0, rho_t=2.0 / 3.0, x_neck=None, half_width=None):
+    """Neck radius of two coalescing droplets lined up along ``axis``: the liquid volume
+    sum m/rho (rho_i > rho_t) in the slice |x - x_neck| < δ (δ = ``half_width``, default two
+    mean liquid spacings) as a bar of width 2 r_n (2D: V = 2δ · 2 r_n) or a disc of radius r_n
+    (3D: V = 2δ π r_n²). ``x_neck``: default the liquid's centre along ``axis``."""
+    pos = np.asarray(pos, dtype=np.float64)
+    rho, mass = np.asarray(rho, dtype=np.float64), np.asarray(mass, dtype=np.float64)
+    dim = pos.shape[1]
+    liq = rho > rho_t
+    if x_neck is None:
+        x_neck = float(droplet_centre(pos, rho, box, rho_t)[axis])
+    if half_width is None:
+        half_width = 2.0 * float(np.median((mass[liq] / rho[liq]) ** (1.0 / dim)))
+    dx = np.mod(pos[:, axis] - x_neck + 0.5 * box, box) - 0.5 * box
+    vol = float(
+        np.sum(mass[liq & (np.abs(dx) < half_width)] / rho[liq & (np.abs(dx) < half_width)])
+    )
+    if dim == 2:
+        return vol / (4.0 * half_width)
+    return math.sqrt(vol / (2.0 * half_width * math.pi))
