@@ -18,41 +18,65 @@ physical term.
 
 __version__ = "0.1.0"
 
-from jaxsph import analysis as analysis
-from jaxsph import eos as eos
-from jaxsph import fitting as fitting
-from jaxsph import scenes as scenes
-from jaxsph.api import build_scene as build_scene
-from jaxsph.api import scene_parameters as scene_parameters
-from jaxsph.api import setup_scene as setup_scene
-from jaxsph.config import Config as Config
-from jaxsph.config import ConfigError as ConfigError
-from jaxsph.config import Params as Params
-from jaxsph.differentiable import check as check
-from jaxsph.differentiable import healthy as healthy
-from jaxsph.differentiable import rollout as rollout
-from jaxsph.ensemble import Ensemble as Ensemble
-from jaxsph.ensemble import advance_ensemble as advance_ensemble
-from jaxsph.ensemble import ensemble_params as ensemble_params
-from jaxsph.ensemble import member as member
-from jaxsph.ensemble import setup_ensemble as setup_ensemble
-from jaxsph.errors import NeighbourListError as NeighbourListError
-from jaxsph.errors import SimulationError as SimulationError
-from jaxsph.errors import Status as Status
-from jaxsph.io import list_snapshots as list_snapshots
-from jaxsph.io import read_series as read_series
-from jaxsph.io import read_snapshot as read_snapshot
-from jaxsph.run import restart as restart
-from jaxsph.run import run_scene as run_scene
-from jaxsph.scenes.glass import glass as glass
-from jaxsph.scenes.lattice import lattice as lattice
-from jaxsph.simulation import Simulation as Simulation
-from jaxsph.simulation import advance as advance
-from jaxsph.simulation import setup as setup
-from jaxsph.state import State as State
-from jaxsph.state import internal_energy_total as internal_energy_total
-from jaxsph.state import kinetic_energy as kinetic_energy
-from jaxsph.step import Carry as Carry
+#: Public names -> the module that defines them, imported on first use.
+_NAMES = {
+    "build_scene": "jaxsph.api",
+    "scene_parameters": "jaxsph.api",
+    "setup_scene": "jaxsph.api",
+    "Config": "jaxsph.config",
+    "ConfigError": "jaxsph.config",
+    "Params": "jaxsph.config",
+    "check": "jaxsph.differentiable",
+    "healthy": "jaxsph.differentiable",
+    "rollout": "jaxsph.differentiable",
+    "Ensemble": "jaxsph.ensemble",
+    "advance_ensemble": "jaxsph.ensemble",
+    "ensemble_params": "jaxsph.ensemble",
+    "member": "jaxsph.ensemble",
+    "setup_ensemble": "jaxsph.ensemble",
+    "NeighbourListError": "jaxsph.errors",
+    "SimulationError": "jaxsph.errors",
+    "Status": "jaxsph.errors",
+    "list_snapshots": "jaxsph.io",
+    "read_series": "jaxsph.io",
+    "read_snapshot": "jaxsph.io",
+    "restart": "jaxsph.run",
+    "run_scene": "jaxsph.run",
+    "glass": "jaxsph.scenes.glass",
+    "lattice": "jaxsph.scenes.lattice",
+    "Simulation": "jaxsph.simulation",
+    "advance": "jaxsph.simulation",
+    "setup": "jaxsph.simulation",
+    "State": "jaxsph.state",
+    "internal_energy_total": "jaxsph.state",
+    "kinetic_energy": "jaxsph.state",
+    "Carry": "jaxsph.step",
+}
+
+
+def __getattr__(name: str):
+    """Import a public name's module on first use, so that ``import jaxsph`` (and the command
+    line's argument checks) do not load JAX until something needs it."""
+    import importlib
+
+    if name in _NAMES:
+        value = getattr(importlib.import_module(_NAMES[name]), name)
+    elif name.startswith("_"):
+        raise AttributeError(f"module 'jaxsph' has no attribute {name!r}")
+    else:  # any submodule, as ``jaxsph.batching`` after ``import jaxsph``
+        try:
+            value = importlib.import_module(f"jaxsph.{name}")
+        except ModuleNotFoundError as err:
+            if err.name != f"jaxsph.{name}":
+                raise
+            raise AttributeError(f"module 'jaxsph' has no attribute {name!r}") from None
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *__all__})
+
 
 __all__ = [
     "Carry",

@@ -2,11 +2,15 @@
 :mod:`jaxsph.report` (docs/conventions.md, "Command line").
 
     jaxsph run [SCENE|FILE.toml] [--set key=value ...] [--out DIR] [--restart DIR] [--quiet]
-    jaxsph scenes
+    jaxsph scenes [NAME]
     jaxsph analyze DIR
+    jaxsph --version
 
 Exit codes: 0 success; 2 bad arguments or bad input (one line naming the bad value); 1 a run
 stopped by a numerical failure (its one-line message; the last good snapshot is kept).
+
+Keys that no scene knows are refused before JAX is imported (:func:`precheck_keys`), so a typo
+is reported in a fraction of a second, with the closest known keys.
 """
 
 from __future__ import annotations
@@ -20,15 +24,20 @@ import warnings
 from pathlib import Path
 from typing import Any
 
-from jaxsph.config import ConfigError
-from jaxsph.errors import SimulationError
-from jaxsph.io import CheckpointError, SeriesError, SnapshotError
+from jaxsph import __version__
+from jaxsph.docs_reference import KEY_DOCS, unknown_key_message
 
 DEFAULT_SCENE = "default"
 DEFAULT_OUT_ROOT = Path("runs")
 
-#: Errors that mean "bad input": exit code 2 with their one-line message.
-INPUT_ERRORS = (ConfigError, SnapshotError, CheckpointError, SeriesError)
+
+def input_errors() -> tuple[type[Exception], ...]:
+    """Errors that mean "bad input": exit code 2 with their one-line message (imported only
+    when a command gets that far, since they load JAX)."""
+    from jaxsph.config import ConfigError
+    from jaxsph.io import CheckpointError, SeriesError, SnapshotError
+
+    return (ConfigError, SnapshotError, CheckpointError, SeriesError)
 
 
 class UsageError(Exception):
@@ -45,6 +54,7 @@ class _Parser(argparse.ArgumentParser):
 def build_parser() -> argparse.ArgumentParser:
     """The ``jaxsph`` argument parser (subcommands run, scenes, analyze)."""
     parser = _Parser(prog="jaxsph", description="Differentiable SPH of van der Waals fluids.")
+    parser.add_argument("--version", action="version", version=f"jaxsph {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     run = sub.add_parser("run", help="run a scene (default: the embedded 2D spinodal run)")
     run.add_argument("scene", nargs="?", help="scene name (see `jaxsph scenes`) or FILE.toml")
@@ -59,7 +69,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--out", help="output directory (default: runs/SCENE, numbered if taken)")
     run.add_argument("--restart", metavar="DIR", help="continue the run in DIR from its checkpoint")
     run.add_argument("--quiet", action="store_true", help="no progress line")
-    sub.add_parser("scenes", help="list the built-in scenes")
+    scenes = sub.add_parser("scenes", help="list the built-in scenes, or one scene's keys")
+    scenes.add_argument("name", nargs="?", help="a scene: list its keys, defaults and meanings")
     analyze = sub.add_parser("analyze", help="recompute figures and report.md from snapshots")
     analyze.add_argument("dir", help="a run's output directory")
     return parser
@@ -69,19 +80,45 @@ def main(argv: list[str] | None = None) -> int:
     """Run the command line with ``argv`` (default ``sys.argv[1:]``); returns the exit code."""
     try:
         args = build_parser().parse_args(argv)
+        if args.command == "run":
+            precheck_keys(args)
     except UsageError as err:
         return _fail(str(err), 2)
-    except SystemExit as err:  # --help
+    except SystemExit as err:  # --help, --version
         return int(err.code or 0)
     command = {"run": _cmd_run, "scenes": _cmd_scenes, "analyze": _cmd_analyze}[args.command]
     # jax-md's list allocation scatters int64 into int32 (harmless; the same filter as pytest's)
     warnings.filterwarnings("ignore", "scatter inputs have incompatible types", FutureWarning)
     try:
         return command(args)
-    except (UsageError, *INPUT_ERRORS) as err:
+    except UsageError as err:
         return _fail(str(err), 2)
-    except SimulationError as err:
-        return _fail(str(err), 1)
+    except Exception as err:
+        from jaxsph.errors import SimulationError
+
+        if isinstance(err, input_errors()):
+            return _fail(str(err), 2)
+        if isinstance(err, SimulationError):
+            return _fail(str(err), 1)
+        raise
+
+
+def precheck_keys(args) -> None:
+    """Refuse a ``--set`` or TOML key that no scene accepts, before anything imports JAX.
+
+    The scene-specific check (a key another scene has) follows in :func:`jaxsph.scenes.resolve`.
+    """
+    given = dict(parse_sets(args.sets))
+    scene = args.scene
+    if scene is not None and (scene.endswith(".toml") or Path(scene).is_file()):
+        given = {**read_toml(Path(scene)), **given}
+        given.pop("scene", None)
+        where = f"{scene}"
+    else:
+        where = f"scene {scene or DEFAULT_SCENE}"
+    for key, value in given.items():
+        if key not in KEY_DOCS:
+            raise UsageError(unknown_key_message(key, value, where, KEY_DOCS))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -89,12 +126,34 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _cmd_scenes(args) -> int:
-    from jaxsph import scenes
+    from jaxsph import docs_reference, scenes
 
+    if args.name is not None:
+        return _show_scene(scenes.get_scene(args.name))
     names = scenes.scene_names()
     width = max(len(n) for n in names)
+    print(f"{'scene':<{width}}  dim  {'N':>7}  {'t_end':>6}  summary")
     for name in names:
-        print(f"{name:<{width}}  {scenes.get_scene(name).summary}")
+        scene = scenes.get_scene(name)
+        dim, n, t_end = docs_reference.scene_summary(scene)
+        print(f"{name:<{width}}  {dim:>2}D  {n:>7}  {t_end:>6g}  {scene.summary}")
+    print("`jaxsph scenes NAME` lists a scene's keys; docs/configuration.md has them all.")
+    return 0
+
+
+def _show_scene(scene) -> int:
+    """``jaxsph scenes NAME``: every key of one scene with its kind, default and meaning."""
+    from jaxsph import docs_reference
+
+    dim, n, t_end = docs_reference.scene_summary(scene)
+    print(f"{scene.name}: {scene.summary}")
+    print(f"default: {dim}D, N = {n}, t_end = {t_end:g}; set a key with --set KEY=VALUE")
+    rows = [("key", "kind", "default", "allowed", "meaning")]
+    rows += docs_reference.scene_rows(scene)
+    widths = [max(len(r[i]) for r in rows) for i in range(4)]
+    for row in rows:
+        cells = [row[i].ljust(widths[i]) for i in range(4)]
+        print("  ".join([*cells, row[4]]).rstrip())
     return 0
 
 

@@ -5,16 +5,22 @@ import json
 import shutil
 import subprocess
 import sys
+import tomllib
+from pathlib import Path
 
 import h5py
 import numpy as np
 import pytest
 
-from jaxsph.cli import ProgressLine, main
+import jaxsph
+from jaxsph import scenes
+from jaxsph.cli import ProgressLine, build_parser, main, read_toml
 from jaxsph.io import list_snapshots, read_series, read_snapshot
 from jaxsph.run import output_times
 
 from ._systems import set_args
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 
 #: Two outputs after t = 0, two steps each (dt_max binds at this size): seconds per run.
 TINY = {"dim": 2, "n": 400, "n_ngb": 20, "dt_max": 1e-3, "out_every": 2e-3, "t_end": 4e-3}
@@ -46,20 +52,98 @@ def one_line_error(capsys) -> str:
 
 def test_scenes_prints_one_line_per_scene(capsys):
     assert main(["scenes"]) == 0
-    lines = capsys.readouterr().out.strip().splitlines()
+    header, *lines, hint = capsys.readouterr().out.strip().splitlines()
+    assert header.split()[:4] == ["scene", "dim", "N", "t_end"]
+    assert "jaxsph scenes NAME" in hint
     names = [line.split()[0] for line in lines]
-    assert names == [
-        "default",
-        "collision",
-        "conduction",
-        "conduction-dynamic",
-        "slab",
-        "spinodal",
-        "quench-sweep",
-        "seed-sweep",
-        "nucleation",
-    ]
+    assert names == scenes.scene_names() and names[0] == "default"
+    built_in = ["collision", "conduction", "conduction-dynamic", "slab", "spinodal"]
+    assert set(built_in + ["quench-sweep", "seed-sweep", "nucleation"]) <= set(names)
     assert "one after another" in lines[names.index("quench-sweep")]
+    # dimension, N and t_end of each scene's default
+    assert lines[names.index("default")].split()[1:4] == ["2D", "2000", "3"]
+    assert lines[names.index("slab")].split()[1:4] == ["2D", "3000", "4"]
+
+
+def test_scenes_name_lists_every_key_with_kind_default_and_meaning(capsys):
+    assert main(["scenes", "slab"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert out[0].startswith("slab: ") and "2D, N = 3000, t_end = 4" in out[1]
+    rows = {line.split()[0]: line for line in out[3:]}
+    assert set(rows) == set(scenes.get_scene("slab").allowed_keys())
+    assert rows["n"].split()[1:5] == ["int", "2D:", "3000,", "3D:"]
+    assert "binodal" in rows["rho_liq"] and "thermal conductivity" in rows["kappa"]
+
+
+def test_scenes_name_refuses_an_unknown_scene(capsys):
+    assert main(["scenes", "nosuchscene"]) == 2
+    assert "allowed" in one_line_error(capsys)
+
+
+def test_version(capsys):
+    with pytest.raises(SystemExit) as stop:
+        build_parser().parse_args(["--version"])
+    assert stop.value.code == 0
+    assert capsys.readouterr().out.strip() == f"jaxsph {jaxsph.__version__}"
+    assert main(["--version"]) == 0
+
+
+@pytest.mark.parametrize(
+    "args, closest",
+    [
+        (["--set", "kapa=0.1"], "did you mean kappa?"),
+        (["--set", "N_NGB=30"], "did you mean n_ngb"),
+        (["slab", "--set", "rho_liquid=1.4"], "did you mean rho_liq"),  # a key of another scene
+    ],
+)
+def test_unknown_key_suggests_the_closest(args, closest, tmp_path, capsys):
+    assert main(["run", *args, "--out", str(tmp_path / "o")]) == 2
+    line = one_line_error(capsys)
+    assert "unknown key" in line and closest in line, line
+    assert not (tmp_path / "o").exists()
+
+
+def test_an_unknown_key_is_refused_before_jax_is_imported(tmp_path):
+    program = (
+        "import sys\n"
+        "from jaxsph.cli import main\n"
+        "rc = main(['run', 'spinodal', '--set', 'nosuchkey=1'])\n"
+        "print(rc, 'jax' in sys.modules)\n"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", program], capture_output=True, text=True, timeout=120, cwd=tmp_path
+    )
+    assert done.stdout.split() == ["2", "False"], done.stderr
+    assert "unknown key 'nosuchkey'" in done.stderr
+
+
+@pytest.mark.parametrize("example", sorted(EXAMPLES.glob("*.toml")), ids=lambda p: p.stem)
+def test_example_files_are_valid_as_written(example):
+    """Every TOML file in examples/ resolves to the scene and values it writes, and its start
+    builds for the slab (a lattice; the glass scenes' starts are built by the runs below)."""
+    written = tomllib.loads(example.read_text())
+    values = read_toml(example)
+    name = values.pop("scene")
+    assert values == {k: v for k, v in written.items() if k != "scene"}
+    params = scenes.resolve(scenes.get_scene(name), values)
+    written.pop("scene")
+    for key, value in written.items():
+        assert params[key] == value, key
+    if name == "slab":
+        start = scenes.get_scene(name).build(params)
+        assert abs(len(start.pos) - params["n"]) < 0.05 * params["n"]
+
+
+@pytest.mark.parametrize("stem", ["spinodal_2d", "conduction_2d"])
+def test_example_files_run(stem, tmp_path):
+    """An example runs through ``jaxsph run FILE`` with the tiny size on top."""
+    example, out = EXAMPLES / f"{stem}.toml", tmp_path / stem
+    tiny = {k: v for k, v in TINY.items() if k != "dim"}
+    assert main(["run", str(example), *set_args(tiny), "--out", str(out), "--quiet"]) == 0
+    last = read_snapshot(list_snapshots(out)[-1])
+    written = tomllib.loads(example.read_text())
+    assert last.parameters["scene"] == written["scene"] and last.n == 400
+    assert last.parameters["dtype"] == written["dtype"] == "float32"
 
 
 @pytest.mark.slow  # a subprocess start; test_scenes_prints_one_line_per_scene runs main()

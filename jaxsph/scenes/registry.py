@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from jaxsph.config import Config, ConfigError
+from jaxsph.docs_reference import unknown_key_message
 from jaxsph.kernel import volume_factor
 
 #: Scene keys every scene has, with their kinds (see :func:`coerce`).
@@ -243,10 +244,7 @@ def resolve(scene: Scene, overrides: Mapping[str, Any] | None = None) -> dict[st
     kinds = scene.allowed_keys()
     for key, value in overrides.items():
         if key not in kinds:
-            raise ConfigError(
-                f"unknown key {key!r} (= {value!r}) for scene {scene.name}: allowed "
-                f"{', '.join(sorted(kinds))}"
-            )
+            raise ConfigError(unknown_key_message(key, value, f"scene {scene.name}", kinds))
     typed = {k: coerce(k, v, kinds[k]) for k, v in overrides.items()}
     dim = typed.get("dim", scene.default_dim)
     if dim not in (2, 3):
