@@ -131,13 +131,19 @@ SCENE_DOCS = {
     "T_left": ("> 0", "initial temperature for x < L/2"),
     "T_right": ("> 0", "initial temperature for x > L/2"),
     "rho_liq": (
-        "0, or rho0 < rho_liq < 1/b",
-        "initial liquid density of the slab (0: the binodal value at T0)",
+        "0, or rho_vap < rho_liq < 1/b",
+        "initial liquid density of the slab or droplets (0: the binodal value at T0)",
     ),
     "rho_vap": (
-        "0, or 0 < rho_vap < rho0",
-        "initial vapour density around the slab (0: the binodal value at T0)",
+        "0, or 0 < rho_vap < rho_liq",
+        "initial vapour density around them (0: the binodal value at T0)",
     ),
+    "radius": ("in (0, box/2); 4 radius < box for two", "droplet radius R"),
+    "mode_amplitude": (
+        "in [0, 1)",
+        "ε of an initial n = 2 shape mode: x -> x (1 + ε), y -> y / (1 + ε) about the centre",
+    ),
+    "gap": (">= 0", "distance between the two droplets' liquid lattices, in liquid spacings"),
     "jitter": (">= 0", "random displacement of the lattice points, in lattice spacings"),
     "bulk_margin": (
         ">= 0",
