@@ -44,12 +44,12 @@ class Params(NamedTuple):
 
 @dataclasses.dataclass(frozen=True)
 class Config:
-    """Everything that defines a run. Defaults: Pütz & Nielaba (2015), physics sheet §10.
+    """Everything that defines a run. Defaults: Pütz & Nielaba (2015), docs/equations.md §10.
 
     **Physics** (paper units, k_B = 1, a = 2, b = 0.5):
     - ``dim``: 1, 2 or 3 (the paper: 3).
     - ``box``: periodic box side L (1.0).
-    - ``n_ngb``: neighbour number of the fixed-kernel-mass condition (250; sheet §3).
+    - ``n_ngb``: neighbour number of the fixed-kernel-mass condition (250; paper Eq. 7).
     - ``kappa``: thermal conductivity κ (0.01; Eq. 9). ``conduction=False`` or κ = 0 compiles
       no conduction pass.
     - ``alpha``: artificial-viscosity strength α (1.0; Eq. 10). ``viscosity=False`` drops it.
@@ -67,7 +67,7 @@ class Config:
       τ_T nothing of them is compiled.
     - ``fixed_particles``: hold particles at rest (static conduction test): no momentum
       equation, no drift, no neighbour rebuild (False).
-    - ``bias_correction``: Dehnen & Aly self-contribution correction (sheet §2); None means on
+    - ``bias_correction``: Dehnen & Aly self-contribution correction (paper Eq. 5); None means on
       in 3D and off in 1D/2D where no constants are published.
     - ``bias_dh_consistent``: include the correction's h-derivative in ∂ρ/∂h (True: the force
       is then exactly −∇ of the energy; False is Gadget-4's, 8% of max |F| off at N_ngb = 40).
