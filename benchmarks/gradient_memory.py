@@ -245,13 +245,21 @@ def _mb(b):
     return f"{b / 2**20:,.0f}" if b else "–"
 
 
+def _hardware() -> str:
+    """The machine a table was measured on, in words (cores, architecture, memory)."""
+    import platform
+
+    gb = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") / 1e9
+    return f"{os.cpu_count()}-core {platform.machine()} CPU, {gb:.0f} GB"
+
+
 def _markdown(mem: list[dict], hor: list[dict], args) -> str:
     out = []
     if mem:
         out += [
             f"Reverse mode through a run, 2D, {args.n_side**2} particles, fixed Δt = 1e-4, "
             "float64, T = T0 = 1.5 (thermostat, conduction, viscosity on); each case in its own "
-            "process on this machine. Memory: XLA's compiled-program analysis (temporaries + "
+            f"process ({_hardware()}). Memory: XLA's compiled-program analysis (temporaries + "
             "arguments + outputs) and the process peak RSS (includes compilation).",
             "",
             "| steps | run | levels | compile s | run s | XLA memory MB | peak RSS MB |",
