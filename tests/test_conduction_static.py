@@ -1,5 +1,5 @@
-"""Static conduction (paper Sec. III A, Eq. 9; sheet §8): the periodic erf solution, energy
-conservation and the order of the time integration."""
+"""Static conduction (paper Sec. III A, Eq. 9; docs/equations.md §8): the periodic erf
+solution, energy conservation and the order of the time integration."""
 
 import jax.numpy as jnp
 import numpy as np
@@ -14,9 +14,9 @@ from jaxsph.scenes.lattice import lattice
 
 def _static_run(thermostat, t_end=1.0, kappa=0.01, dt_max=5e-3):
     n, rho0 = 2500, 1.5
-    pos = glass(2, n, 40, 0)  # the paper's set-up: a relaxed glass (sheet §8)
+    pos = glass(2, n, 40, 0)  # the paper's set-up: a relaxed glass (docs/equations.md §8)
     T_init = np.where(pos[:, 0] < 0.5, 0.8, 1.0)
-    u = eos.internal_energy(T_init, rho0, 2.0, 1.0)  # from the nominal rho0 (sheet §8)
+    u = eos.internal_energy(T_init, rho0, 2.0, 1.0)  # from the nominal rho0 (docs/equations.md §8)
     cfg = Config(
         dim=2,
         n_ngb=40,
@@ -50,7 +50,7 @@ def test_profile_matches_periodic_erf_solution(thermostat):
         offset = float(np.mean(T_sph - T_exact))
         assert 0 < offset < 0.01
     mae = float(np.mean(np.abs(T_sph - offset - T_exact)))
-    # issue #2 asks for < 1% of Delta T = 0.2; on this glass we measure 1.8e-4 (no thermostat)
+    # the goal is < 1% of Delta T = 0.2; on this glass we measure 1.8e-4 (no thermostat)
     # and 2.3e-4 (thermostat), so 1e-3 is half the issue's bound and 4x what we reach.
     assert mae < 1e-3, mae
 
