@@ -79,3 +79,32 @@ def test_a_mistyped_key_gets_the_closest_known_keys():
     assert docs_reference.suggest("zzzzzz", known) == []
     message = docs_reference.unknown_key_message("tend", "3", "scene spinodal", known)
     assert "did you mean t_end" in message and "\n" not in message
+
+
+#: Files that still cite documents outside the repository and are being rewritten; remove a
+#: name from here once its file is clean (the test then keeps it clean).
+PENDING = {
+    "benchmarks/profile_step.py",
+    "benchmarks/step_throughput.py",
+    "jaxsph/scenes/glass.py",
+    "jaxsph/simulation.py",
+    "jaxsph/step.py",
+}
+OUTSIDE = re.compile(r"shared/|sheet §|physics sheet|sheet open point|issue #\d")
+
+
+def test_nothing_refers_to_documents_outside_the_repository():
+    tracked = [
+        p
+        for folder in ("jaxsph", "tests", "benchmarks", "notebooks", "docs", "examples")
+        for p in (ROOT / folder).rglob("*")
+        if p.suffix in {".py", ".md", ".ipynb", ".toml", ".sh"} and p.is_file()
+    ]
+    tracked += [ROOT / name for name in ("README.md", "CHANGELOG.md", "pyproject.toml")]
+    offenders = {
+        str(p.relative_to(ROOT))
+        for p in tracked
+        if p.name != "test_docs.py" and OUTSIDE.search(p.read_text(encoding="utf-8"))
+    }
+    assert offenders <= PENDING, sorted(offenders - PENDING)
+    assert len(tracked) > 100
