@@ -13,6 +13,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import h5py
 import numpy as np
 import pytest
 
@@ -79,3 +80,39 @@ def test_two_processes_equal_one_process(local, tmp_path):
         scale = max(1.0, float(np.max(np.abs(ref[k]))))
         assert float(np.max(np.abs(got[k] - ref[k]))) <= TOL * scale, k
     assert got["pos"].shape[0] == 4
+
+
+def test_batched_sweep_uses_every_local_device(tmp_path):
+    """``jaxsph run ... batched=true`` on 4 forced host devices: by default the members are
+    sharded over all 4 (2 members padded to 4), with ``devices=1`` they run unsharded; the
+    snapshots agree to 1e-12, and ``devices=5`` is refused in one line (the key reaches the
+    sweep, which sees the 4 local devices)."""
+    env = {**os.environ, "XLA_FLAGS": "--xla_force_host_platform_device_count=4"}
+    sweep = ["quench-sweep", "--set", "dim=2", "--set", "n=100", "--set", "n_ngb=20"]
+    sweep += ["--set", "t_end=0.01", "--set", "out_every=0.01", "--set", "T0s=0.7,0.9"]
+    sweep += ["--set", "batched=true", "--quiet"]
+
+    def cli(*extra):
+        return subprocess.run(
+            [sys.executable, "-m", "jaxsph.cli", "run", *sweep, *extra],
+            env=env,
+            capture_output=True,
+            text=True,
+            timeout=900,
+        )
+
+    for name, extra in (("all", ()), ("one", ("--set", "devices=1"))):
+        done = cli(*extra, "--out", str(tmp_path / name))
+        assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-2000:]
+    refused = cli("--set", "devices=5", "--out", str(tmp_path / "five"))
+    assert refused.returncode != 0 and "invalid devices = 5: this process has 4" in refused.stderr
+    largest = 0.0
+    for member in ("T0_0.70", "T0_0.90"):
+        with (
+            h5py.File(tmp_path / "all" / member / "snapshot_0001.hdf5") as a,
+            h5py.File(tmp_path / "one" / member / "snapshot_0001.hdf5") as b,
+        ):
+            for key in ("Coordinates", "Velocities", "InternalEnergy", "Density"):
+                x, y = np.asarray(a["PartType0"][key]), np.asarray(b["PartType0"][key])
+                largest = max(largest, float(np.max(np.abs(x - y))))
+    assert largest <= TOL
