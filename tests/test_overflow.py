@@ -6,7 +6,7 @@ import pytest
 from jax.tree_util import tree_leaves as leaves
 
 import jaxsph
-from jaxsph import integrate
+from jaxsph import errors, integrate
 from jaxsph.config import Config
 from jaxsph.scenes.lattice import lattice
 
@@ -75,3 +75,27 @@ def test_memory_guard_refuses_the_regrowth_on_both_paths():
         jaxsph.advance(sim, single, 0.01)
     with pytest.raises(jaxsph.ConfigError, match="N = 144 needs about .* neighbour search"):
         jaxsph.advance_ensemble(ens, carry, jaxsph.ensemble_params(tight, 2), 0.01)
+
+
+def test_a_failing_member_stops_both_paths_naming_it():
+    """A forced step above the conduction limit (κ = 1: Δt_c = η_c ρ k_B h² / κ ~ 1e-3 here) is
+    a real failure at step 1 on both paths: the single run raises SimulationError, the
+    ensemble the same error naming member 1, whose own dt_max (5e-3) is the one that fails;
+    member 0 (2e-4) alone runs through."""
+    cfg = STATIC.replace(kappa=1.0, fixed_dt=True, dt_max=2e-4)
+    pos = lattice(12, 2, jitter=0.25, seed=1)
+    u = 0.9 + 0.2 * (pos[:, 0] < 0.5)
+    mass = 0.5 / len(pos)
+    sim, single = jaxsph.setup(cfg.replace(dt_max=5e-3), pos, mass, u=u)
+    with pytest.raises(jaxsph.SimulationError, match="run stopped at step 1") as one:
+        jaxsph.advance(sim, single, 0.01)
+    ens, carry = jaxsph.setup_ensemble(cfg, pos, mass, size=2, u=u)
+    params = jaxsph.ensemble_params(cfg, 2, dt_max=[2e-4, 5e-3])
+    with pytest.raises(jaxsph.SimulationError, match="ensemble member 1: run stopped") as many:
+        jaxsph.advance_ensemble(ens, carry, params, 0.01)
+    # the same failure record on both paths (the overshoot, and what the step did with it)
+    assert one.value.code == many.value.code and one.value.code & errors.DT_FORCED
+    assert one.value.particles == many.value.particles
+    assert (one.value.step, many.value.step, many.value.member) == (1, 1, 1)
+    _, out = jaxsph.advance_ensemble(ens, carry, jaxsph.ensemble_params(cfg, 2), 0.01)
+    assert np.asarray(out.state.step).tolist() == [50, 50]
