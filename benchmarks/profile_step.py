@@ -1,4 +1,4 @@
-"""Where the full-physics step spends its time (issue #12): its pieces timed alone.
+"""Where the full-physics step spends its time: its pieces timed alone.
 
     python benchmarks/profile_step.py [--n-side 27] [--dim 3] [--n-ngb 64] [--dtype float32]
         [--steps 10] [--warm 100] [--repeat 20] [--trace DIR]
@@ -15,7 +15,7 @@ steps (every piece once per round, best of the rounds), so a busy machine slows 
   shares of the pair pass;
 - ``nbr_check``: :meth:`NeighbourBuilder.update` when no rebuild is due (the displacement and
   h checks), ``rebuild``: :meth:`NeighbourBuilder.rebuild` (jax-md update + compaction into row
-  blocks; ``rebuild_jaxmd`` and ``rebuild_compact`` alone), charged at the measured rebuild rate;
+  blocks; ``rebuild_search`` and ``rebuild_compact`` alone), charged at the measured rebuild rate;
 - ``kick_drift``, ``eos`` (predicted T with the thermostat scaling, P, c) and ``finish``
   (thermostat, EOS refresh, Eq. 13 time step, failure checks);
 - ``control_flow``: a chunk of null steps through the engine's conds (the scan's active test,
@@ -44,7 +44,7 @@ import jax.numpy as jnp
 #: steps of the control-flow chunk (its time is divided by this)
 NULL_STEPS = 20
 
-#: numba (2 threads) density + momentum over a 65-neighbour list on this CPU (issue #12)
+#: numba (2 threads) density + momentum over a 65-neighbour list on this CPU
 NUMBA_CEILING = 6.2e8
 
 
@@ -102,7 +102,7 @@ def step_inputs(sim, carry, params):
 
 
 #: pieces too slow to repeat every round: timed ``HEAVY_REPEAT`` times
-HEAVY = ("rebuild", "rebuild_jaxmd", "rebuild_compact")
+HEAVY = ("rebuild", "rebuild_search", "rebuild_compact")
 HEAVY_REPEAT = 3
 
 
@@ -130,8 +130,8 @@ def time_pieces(
 def piece_fns(sim, carry, params, which=None) -> dict:
     """{piece: zero-argument jitted callable} of the step's pieces at ``carry``."""
     from jaxsph import eos, forces
-    from jaxsph import neighbours as nb
     from jaxsph import step as stepmod
+    from jaxsph.cell_search import search
     from jaxsph.density import _evaluate, solve_h
     from jaxsph.scan import make_chunk
 
@@ -161,18 +161,12 @@ def piece_fns(sim, carry, params, which=None) -> dict:
     add("rebuild", builder.rebuild, nbrs, x["pos"], x["dens"].h)
     add("recompact", builder.recompact, nbrs, x["pos"], x["dens"].h)
 
-    def jaxmd_update(p, big):
-        with nb.quiet_jaxmd():
-            return builder.fn.update(p, big.set(reference_position=p + 0.5 * spec.box))
+    def cell_search(p, h):
+        return search(p, spec.radius(h), spec.grid)
 
-    add("rebuild_jaxmd", jaxmd_update, x["pos"], nbrs.big)
-    add(
-        "rebuild_compact",
-        lambda idx, p, h: nb._compact(idx, p, h, spec),
-        nbrs.big.idx,
-        x["pos"],
-        x["dens"].h,
-    )
+    add("rebuild_search", cell_search, x["pos"], x["dens"].h)
+    big = jax.jit(cell_search)(x["pos"], x["dens"].h)
+    add("rebuild_compact", builder.compact, big, x["pos"], x["dens"].h)
 
     def density(p, m, h, prs, cap):
         return solve_h(
@@ -300,10 +294,10 @@ def rows_of(p, host, stats, k, rate, chunk_steps, c_rate=0.0):
         ("  + conduction", cond, "difference"),
         ("neighbour check", b("nbr_check"), ""),
         (f"rebuild x {rate:.3f}/step", b("rebuild") * rate,
-         f"one rebuild {1e3 * b('rebuild'):.1f} ms (jax-md {1e3 * b('rebuild_jaxmd'):.1f}, "
+         f"one rebuild {1e3 * b('rebuild'):.1f} ms (search {1e3 * b('rebuild_search'):.1f}, "
          f"compact {1e3 * b('rebuild_compact'):.1f})"),
         (f"re-compaction x {c_rate:.3f}/step", b("recompact") * c_rate,
-         f"one re-compaction {1e3 * b('recompact'):.1f} ms (from the standing jax-md list)"),
+         f"one re-compaction {1e3 * b('recompact'):.1f} ms (from the standing big list)"),
         ("kick/drift", b("kick_drift"), ""),
         ("EOS + predicted T", b("eos"), ""),
         ("finish (thermostat, EOS, dt, checks)", b("finish"), ""),

@@ -6,7 +6,7 @@
     python benchmarks/step_throughput.py --scan [--dims 2 3] [--dtypes float32 float64]
         [--sizes 1000 8000 20000 ...] [--steps 100]
 
-The case (issue #12): a jittered lattice (27^3 = 19,683 particles in 3D), N_ngb 64, T0 = 0.8
+The case: a jittered lattice (27^3 = 19,683 particles in 3D), N_ngb 64, T0 = 0.8
 with the thermostat, kappa = 0.01, alpha = 1 (the Config defaults), float32.
 
 One run prints particle-steps/s, pair interactions/s (whole step, and per pass timed alone),
@@ -205,7 +205,7 @@ def print_single(r: dict) -> None:
     )
     print(
         f"storage           {r['slots_per_real']:.2f} slots per real pair "
-        f"(listed {r['listed_per_real']:.2f}; issue #12 target <= 1.5)"
+        f"(listed {r['listed_per_real']:.2f}; target <= 1.5)"
     )
     print(
         f"setup             {r['setup_s']:.2f} s; lower {r['lower_s']:.2f} s, compile "

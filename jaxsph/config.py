@@ -92,12 +92,14 @@ class Config:
       1e-6 relative) get ``h_extra_iters`` (20) more.
     - ``h_init_iters`` (60): iterations of the first solve from the nominal h.
     - ``h_margin`` (0.04): relative growth of h allowed between neighbour rebuilds.
-    - ``skin`` (0.1): skin of the jax-md neighbour list as a fraction of the mean smoothing
-      length (rebuilt, ~50 steps' work, when particles travelled too far for it).
+    - ``skin`` (0.1): skin of the standing cell-search neighbour list as a fraction of the
+      mean smoothing length (at least twice the compact skin; rebuilt, a few steps' work,
+      when particles travelled too far for it).
     - ``compact_skin`` (0.03): skin of the compact row-block list that the passes use, as a
       fraction of the converged mean h, in (0, ``skin``]; it is re-compacted from the standing
-      jax-md list (one gather) whenever two particles may have closed this gap. None: one
-      level, the compact list keeps the jax-md skin and every refresh is a jax-md rebuild.
+      list (one gather) whenever two particles may have closed this gap. None: one level,
+      the compact list keeps the skin, no standing list is held (the least memory) and every
+      refresh is a cell search.
       With the cohesion option the skin is λ^d times this (at most ``skin``): a compaction
       of its long list costs about λ^d times more, the skin's extra pairs relatively less
       (liquid slabs, per step: 1.37x in 2D with λ = 2, 1.03x in 3D with λ = 1.5).
@@ -107,9 +109,10 @@ class Config:
       neighbour list, particles sorted by neighbour count (a liquid and its vapour differ by a
       factor of up to 30); 1 pads every row to the largest count. See
       :mod:`jaxsph.neighbours` for the planning rule.
-    - ``memory_limit_gb`` (None: the machine's available memory): a run whose jax-md neighbour
-      search is estimated to need more is refused with a one-line error before it allocates
-      (:mod:`jaxsph.memory`).
+    - ``memory_limit_gb`` (None: the available memory, a GPU's own): a run whose neighbour
+      lists and state are estimated to need more is refused with a one-line error before it
+      allocates (:mod:`jaxsph.memory`); the glass builder, growth, restarts and ensembles
+      are checked the same way.
 
     **Devices**:
     - ``devices`` (0: all local devices): how many of this process's devices a batched

@@ -16,6 +16,7 @@ Typical use::
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from collections.abc import Sequence
 
@@ -28,11 +29,11 @@ from jax.tree_util import tree_map
 
 from . import host_loop
 from .config import Config, ConfigError, Params
-from .memory import check_search, search_estimate
-from .neighbours import NeighbourBuilder, Neighbours, NeighbourSpec, plan_blocks, quiet_jaxmd
+from .memory import guard_search
+from .neighbours import NeighbourBuilder, Neighbours, NeighbourSpec, plan_blocks
 from .scan import make_chunk
 from .simulation import Simulation, setup
-from .sizing import grown_spec, widened_spec
+from .sizing import common_grid, grown_spec, widened_spec
 from .step import Carry, make_dynamic_step, make_static_step
 
 
@@ -115,7 +116,7 @@ class Ensemble:
         return jax.vmap(chunk, in_axes=(0, 0, None))(carry, params, t)
 
     def fresh_neighbours(self, carry: Carry) -> Neighbours:
-        """Lists for every member at its current state, one jax-md capacity for all; refused
+        """Lists for every member at its current state, one spec for all; refused
         in one line (:func:`jaxsph.memory.guard_search`) when the rebuild cannot fit."""
         states = [member(carry, b).state for b in range(self.size)]
         _guard_batch(self.cfg, self.spec, states)
@@ -187,6 +188,8 @@ def setup_ensemble(
         )
     spec = _common_spec(cfg, [s for s, _ in members], [c.nbrs for _, c in members])
     states = [c.state for _, c in members]
+    spec = common_grid(cfg, spec, states)
+    _guard_batch(cfg, spec, states)  # all members' lists at once, before they are built
     ens = Ensemble(cfg, spec, states[0].n, size, devices)
     nbrs = _common_neighbours(ens.builder, states)
     return ens, Carry(_stack(states), nbrs, _stack([c.status for _, c in members]))
@@ -263,11 +266,18 @@ def _stack(carries: Sequence[Carry]) -> Carry:
 def _covering(
     specs: Sequence[NeighbourSpec], *, k_max: int, blocks, short_k_max: int, short_blocks
 ) -> NeighbourSpec:
-    """The first of ``specs`` with the widest reach, margin and jax-md headroom of them all."""
+    """The first of ``specs`` with the widest margin and search buffers of them all."""
+    grid = specs[0].grid
+    grid = dataclasses.replace(
+        grid,
+        **{
+            f: max(getattr(s.grid, f) for s in specs)
+            for f in ("col_cap", "cand_cap", "pair_cap", "extra_cap")
+        },
+    )
     return specs[0].grown(
-        r_list=max(s.r_list for s in specs),
+        grid=grid,
         margin=max(s.margin for s in specs),
-        extra_capacity=max(s.extra_capacity for s in specs),
         k_max=k_max,
         blocks=blocks,
         short_k_max=short_k_max,
@@ -312,20 +322,9 @@ def _resized(ens: Ensemble, specs: Sequence[NeighbourSpec]) -> Ensemble:
 
 
 def _common_neighbours(builder: NeighbourBuilder, states) -> Neighbours:
-    """Every member's lists at its state with one jax-md capacity (that of the fullest
-    member), so the records stack; grows the capacity until no member overflows."""
-    extra = builder.spec.extra_capacity
-    for _ in range(10):
-        with quiet_jaxmd():
-            bigs = [builder.fn.allocate(s.pos, extra_capacity=extra) for s in states]
-            ref = max(bigs, key=lambda x: x.max_occupancy)
-            shared = [builder.fn.update(s.pos, ref) for s in states]
-        if not any(bool(x.did_buffer_overflow) for x in shared):
-            return _stack(
-                [builder.compact(big, s.pos, s.h) for big, s in zip(shared, states, strict=True)]
-            )
-        extra = max(16, 2 * extra)
-    raise RuntimeError("could not size a common neighbour list for the ensemble")
+    """Every member's lists at its state with the one spec of the ensemble, stacked (a list
+    that overflows is flagged, and the host loop grows the spec)."""
+    return _stack([builder.allocate(s.pos, s.h) for s in states])
 
 
 def _pick_devices(devices) -> tuple:
@@ -357,10 +356,6 @@ def _gathered(x) -> np.ndarray:
 
 
 def _guard_batch(cfg: Config, spec: NeighbourSpec, states) -> None:
-    """The memory guard for the lists of a batch: the members' jax-md rebuilds run one at a
-    time while the lists already built are held (int32, N x K each), so the peak is the
-    largest rebuild plus the other members' lists."""
-    est = [search_estimate(s.pos, spec, cfg.dim, s.pos.dtype) for s in states]
-    worst = max(range(len(est)), key=lambda b: est[b].bytes)
-    held = sum(4 * e.n * e.neighbours for b, e in enumerate(est) if b != worst)
-    check_search(est[worst]._replace(bytes=est[worst].bytes + held), cfg.memory_limit_gb)
+    """The memory guard for the lists of a batch: every member holds its own lists, and a
+    rebuild under the ensemble's ``vmap`` searches for all members at once."""
+    guard_search(cfg, states[0].pos, spec, members=len(states))

@@ -1,31 +1,35 @@
-"""Neighbour pairs for variable smoothing lengths, built on jax-md cell lists.
+"""Neighbour pairs for variable smoothing lengths: a cell search with a radius per particle.
 
-**Two levels.** A jax-md dense list ("big") holds every pair with r < R = r_list + skin at the
-positions x0 of its build (global cutoff ``r_list`` >= max h (1 + margin), jax-md's skin
-``skin``). It is compacted into a short list of row blocks holding only the pairs that can
-interact, r < max(h_i, h_j)(1 + margin) + s_c (times ``reach`` = λ on the h part with the
-cohesion option, whose pass needs support λ h), with the compact skin s_c = ``compact_skin``
-(<= ``skin``). The jax-md build is the expensive part (~50 steps); a compaction is one gather
-over the big list. Each step takes one of three outcomes (:meth:`NeighbourBuilder.update`),
-with d_1 >= d_2 the two largest displacements of any particles (minimum image):
+**Two levels.** A standing list ("big", :class:`~jaxsph.cell_search.SearchResult`) holds the
+pairs with r < max(R_i, R_j) at the positions x0 of its build, R_i = (1 + margin)^2 reach h_i
++ skin (``reach`` = λ with the cohesion option, whose pass needs support λ h; ``skin`` =
+``NeighbourSpec.skin``). It is found by :func:`jaxsph.cell_search.search`: particles sorted by
+cell, each scanning the cells within its own radius, chunk by chunk, so memory is linear in N
+and each particle's work follows its own h (a liquid particle never scans as far as the
+vapour's support). The compact list of row blocks holds only the pairs that can interact,
+r < reach max(h_i, h_j)(1 + margin) + s_c, with the compact skin s_c = ``compact_skin``
+(<= ``skin``). Each step takes one of three outcomes (:meth:`NeighbourBuilder.update`), with
+d_1 >= d_2 the two largest displacements of any particles (minimum image):
 
 - *keep*: d_1 + d_2 <= s_c since the last compaction (positions x1, smoothing lengths h_ref)
   and no h grew by more than margin/2. A pair missing from the compact list had
   r(x1) >= max h_ref (1 + margin) + s_c, so now r > max h_ref (1 + margin) >= max(h_i, h_j)
   (the h solve caps h at h_ref (1 + margin) and flags a hit): it cannot interact.
 - *re-compact* from the big list when the compact list is due and the big list still holds
-  every pair the compaction keeps: with d_1 + d_2 now measured since x0,
-  d_1 + d_2 + max h (1 + margin) + s_c <= R (1 - 1e-5); a kept pair then had
-  r(x0) <= r + d_1 + d_2 < R (the 1e-5 covers the rounding of r^2 in both lists).
-- *rebuild* both lists otherwise.
+  every pair the compaction keeps: every h <= (1 + margin) h0 (h0: h at the big build) and,
+  with d_1 + d_2 measured since x0, d_1 + d_2 + s_c <= skin (less 1e-5 R for the rounding of
+  r^2). A kept pair then had r(x0) <= r + d_1 + d_2 < reach (1 + margin) max(h_i, h_j) + s_c
+  + d_1 + d_2 <= max(R_i, R_j).
+- *rebuild* both lists otherwise (a cell search costs a few steps' work).
 
-Without a compact skin (``compact_skin = None``) the list is one level, as before: every due
+Without a compact skin (``compact_skin = None``) the list is one level: the search radius is
+R_i = (1 + margin) reach h_i + skin, no big list is kept (the least memory), and every due
 compaction is a rebuild, due when any particle moved more than skin/2 or any h grew by more
 than margin/2. Guarantees, checked at run time:
 
-- overflow of either list, a cutoff that became too short (max h (1 + margin) > r_list at a
-  compaction), and an h cap hit are flagged in :class:`Neighbours` so the driver redoes the
-  chunk with larger sizes: no pair within max(h_i, h_j) is ever dropped silently.
+- overflow of any list or search buffer (:meth:`jaxsph.cell_search.SearchResult.overflow`)
+  and an h cap hit are flagged in :class:`Neighbours` so the driver redoes the chunk with
+  larger sizes: no pair within max(h_i, h_j) is ever dropped silently.
 
 **Row blocks.** Neighbour counts can differ by a factor of 30 between a liquid and its vapour,
 so the compact list is split into a few blocks of rows of different widths: a pass costs
@@ -57,20 +61,18 @@ Padding entries point to the particle itself and carry ``mask = False``.
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import functools
 import math
-import warnings
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jax_md import partition, space
 
 from .batching import member_cond
 from .block_plan import MIN_BLOCK_GAIN, block_width, blocks_from_edges, plan_blocks
+from .cell_search import Grid, SearchResult, minimum_image, search
 
 
 @dataclasses.dataclass(frozen=True)
@@ -82,35 +84,36 @@ class NeighbourSpec:
     block of all particles. ``reach``: the list holds pairs within ``reach`` max(h_i, h_j)
     (1 + margin) + compact skin (1; λ = ``Config.cohesion_range`` for the cohesion pass, whose
     support is λ h; with λ > 1 a second, short list of reach 1 serves the hydro passes, its
-    blocks ``short_blocks`` and widest width ``short_k_max``). ``skin``: jax-md's skin (the
-    big list reaches r_list + skin);
+    blocks ``short_blocks`` and widest width ``short_k_max``). ``skin``: the big list's skin;
     ``compact_skin``: the compact list's (<= ``skin``; None: ``skin``, one level, every
-    compaction a jax-md rebuild; see the module docstring).
+    compaction a rebuild; see the module docstring). ``grid``: the cell search's sizes
+    (:class:`~jaxsph.cell_search.Grid`; None until planned from the particles,
+    :func:`jaxsph.sizing.initial_density`).
     """
 
     box: float
-    r_list: float
     skin: float
     margin: float
     k_max: int
-    capacity_multiplier: float = 1.3
-    extra_capacity: int = 0
     blocks: tuple[tuple[int, int], ...] = ()
     reach: float = 1.0
     compact_skin: float | None = None
     short_k_max: int = 8
     short_blocks: tuple[tuple[int, int], ...] = ()
+    grid: Grid | None = None
 
     def __post_init__(self):  # JSON gives lists; a static jit argument must be hashable
         for name in ("blocks", "short_blocks"):
             blocks = tuple((int(r), int(k)) for r, k in getattr(self, name))
             object.__setattr__(self, name, blocks)
+        if isinstance(self.grid, dict):
+            object.__setattr__(self, "grid", Grid(**self.grid))
         if self.compact_skin is not None and not 0 < self.compact_skin <= self.skin:
             raise ValueError(f"compact_skin {self.compact_skin} not in (0, skin = {self.skin}]")
 
     @property
     def two_level(self) -> bool:
-        """Are compactions from the standing jax-md list allowed (``compact_skin`` set)?"""
+        """Are compactions from the standing big list allowed (``compact_skin`` set)?"""
         return self.compact_skin is not None
 
     @property
@@ -123,9 +126,18 @@ class NeighbourSpec:
         """The compact list's skin (``compact_skin``, or ``skin`` with one level)."""
         return self.skin if self.compact_skin is None else self.compact_skin
 
+    @property
+    def search_scale(self) -> float:
+        """R_i = search_scale h_i + skin: the radius of every particle's own search."""
+        scale = (1.0 + self.margin) * self.reach
+        return scale * (1.0 + self.margin) if self.two_level else scale
+
+    def radius(self, h):
+        """The search radius R_i of smoothing lengths ``h`` (module docstring)."""
+        return self.search_scale * h + self.skin
+
     #: The fields :meth:`grown` may change.
-    GROWABLE = ("r_list", "k_max", "margin", "extra_capacity", "blocks")
-    GROWABLE += ("short_k_max", "short_blocks")
+    GROWABLE = ("k_max", "margin", "blocks", "short_k_max", "short_blocks", "grid")
 
     def grown(self, **changes) -> NeighbourSpec:
         """A larger spec after an overflow: the :data:`GROWABLE` fields given (None keeps a
@@ -212,12 +224,16 @@ class Neighbours(NamedTuple):
 
     - ``pairs``: the :class:`PairList`; ``h_ref`` [N]: h at the last compaction; ``ref_pos``
       [N, d]: positions then.
-    - ``big``: the jax-md list; ``big_pos`` [N, d]: positions at its build.
-    - ``n_rebuilds`` (jax-md builds), ``n_compactions`` (compactions from a standing jax-md
-      list, not counting those of the rebuilds), ``max_count``: statistics;
-      ``overflow`` / ``cutoff_short``: problems that make the driver redo a chunk.
+    - ``big``: the standing cell-search list (None with one level); ``big_pos`` [N, d] and
+      ``h_big`` [N]: positions and h at its build.
+    - ``n_rebuilds`` (cell searches after the allocation), ``n_compactions`` (compactions
+      from a standing big list, not counting those of the rebuilds), ``max_count``:
+      statistics; ``overflow`` / ``cutoff_short`` (an h that reached its cap): problems that
+      make the driver redo a chunk.
     - ``counts`` [N]: the sorted per-particle neighbour counts, each rank's maximum over the
       compactions since allocation (``counts[-1] == max_count``); blocks are planned from it.
+    - ``search`` [4]: the largest search counts since allocation (candidates, pairs and
+      reverse pairs of a chunk, stencil half-width), from which the grid is re-sized.
     - ``short`` / ``short_counts``: the short list of a :attr:`NeighbourSpec.split` spec and
       its counts (None otherwise); :attr:`hydro` is the list the h solve and hydro pass use.
     """
@@ -225,14 +241,16 @@ class Neighbours(NamedTuple):
     pairs: PairList
     h_ref: jnp.ndarray
     ref_pos: jnp.ndarray
-    big: partition.NeighborList
-    big_pos: jnp.ndarray
+    big: SearchResult | None
+    big_pos: jnp.ndarray | None
+    h_big: jnp.ndarray | None
     n_rebuilds: jnp.ndarray
     n_compactions: jnp.ndarray
     max_count: jnp.ndarray
     overflow: jnp.ndarray
     cutoff_short: jnp.ndarray
     counts: jnp.ndarray
+    search: jnp.ndarray
     short: PairList | None = None
     short_counts: jnp.ndarray | None = None
 
@@ -243,26 +261,48 @@ class Neighbours(NamedTuple):
         return self.pairs if self.short is None else self.short
 
 
+#: Rows per piece of a pair pass: larger blocks are swept piece by piece (``lax.map``), so a
+#: pass's per-pair temporaries take ROW_CHUNK K_b entries, not N_b K_b.
+ROW_CHUNK = 8192
+
+
 def map_blocks(fn, pairs: PairList, *per_block):
     """``fn(block, *extras)`` for every block; its per-row outputs (a pytree of [N_b, ...]
     arrays) are concatenated and returned in particle order ([N, ...]).
 
-    ``per_block``: sequences with one entry per block, passed as the extras.
+    ``per_block``: sequences with one entry per block, passed as the extras (arrays with one
+    row per block row). A block of more than :data:`ROW_CHUNK` rows is evaluated
+    :data:`ROW_CHUNK` rows at a time; every row's arithmetic is the same either way.
     """
-    outs = [fn(b, *extra) for b, *extra in zip(pairs.blocks, *per_block, strict=True)]
+    outs = [_in_pieces(fn, b, extra) for b, *extra in zip(pairs.blocks, *per_block, strict=True)]
     if pairs.inverse is None:
         return outs[0]
     return jax.tree.map(lambda *xs: jnp.concatenate(xs)[pairs.inverse], *outs)
 
 
+def _in_pieces(fn, block: Block, extra):
+    n_b = block.idx.shape[0]
+    if n_b <= ROW_CHUNK:
+        return fn(block, *extra)
+    pieces = -(-n_b // ROW_CHUNK)
+    pad = pieces * ROW_CHUNK - n_b
+    rows = jnp.arange(n_b, dtype=block.idx.dtype) if block.rows is None else block.rows
+
+    def cut(x):  # [n_b, ...] -> [pieces, ROW_CHUNK, ...]; padding rows are masked-out row 0
+        x = jnp.concatenate([x, jnp.zeros((pad, *x.shape[1:]), x.dtype)])
+        return x.reshape(pieces, ROW_CHUNK, *x.shape[1:])
+
+    def piece(args):
+        r, idx, mask, *rest = args
+        return fn(Block(r, idx, mask), *rest)
+
+    out = jax.lax.map(piece, jax.tree.map(cut, (rows, block.idx, block.mask, *extra)))
+    return jax.tree.map(lambda y: y.reshape(pieces * ROW_CHUNK, *y.shape[2:])[:n_b], out)
+
+
 def row_values(x, rows):
     """Row-side values of a block: ``x[rows]``, or ``x`` itself when ``rows`` is None."""
     return x if rows is None else x[rows]
-
-
-def minimum_image(dx, box):
-    """Periodic minimum image of a separation component (rounding form, fast on CPU)."""
-    return dx - box * jnp.round(dx / box)
 
 
 def pair_separations(pos, idx, box, rows=None):
@@ -280,48 +320,6 @@ def pair_separations(pos, idx, box, rows=None):
     return dxs, r2
 
 
-#: All-pairs candidate search is used only up to this many particles (it holds [N, N] arrays).
-BRUTE_FORCE_MAX_N = 8192
-
-
-def use_cell_list(spec: NeighbourSpec, n: int, dim: int) -> bool:
-    """Whether jax-md should search cells rather than all pairs.
-
-    A particle's cell search covers (3 / cells per side)^d of the box, padded to the fullest
-    cell; once that exceeds a quarter of the box the all-pairs search is faster (measured on a
-    2D liquid slab in its vapour, N = 2028: 96 vs 130 ms at 4 cells per side, 80 vs 104 ms at
-    6), so for N <= :data:`BRUTE_FORCE_MAX_N` the cell list is kept only below that coverage.
-    """
-    cells = math.floor(spec.box / (spec.r_list + spec.skin))
-    if cells < 3 or dim == 1:  # jax-md cell lists are 2D/3D; a 1D run searches all pairs
-        return False
-    return n > BRUTE_FORCE_MAX_N or (3.0 / cells) ** dim <= 0.25
-
-
-def _jaxmd_fn(spec: NeighbourSpec, n: int, dim: int):
-    disp, _ = space.periodic(spec.box)
-    return partition.neighbor_list(
-        disp,
-        spec.box,
-        spec.r_list,
-        dr_threshold=spec.skin,
-        capacity_multiplier=spec.capacity_multiplier,
-        format=partition.Dense,
-        disable_cell_list=not use_cell_list(spec, n, dim),
-    )
-
-
-def _pack(j, keep, own, width):
-    """Kept entries of each row of ``j`` packed left into [rows, width]; padding = ``own``."""
-    slot = jnp.cumsum(keep, axis=1, dtype=j.dtype) - 1
-    slot = jnp.where(keep & (slot < width), slot, width)
-    rows = jnp.broadcast_to(jnp.arange(j.shape[0], dtype=j.dtype)[:, None], j.shape)
-    idx = jnp.broadcast_to(own[:, None], (j.shape[0], width))
-    idx = idx.at[rows, slot].set(j, mode="drop")
-    mask = jnp.zeros((j.shape[0], width), bool).at[rows, slot].set(True, mode="drop")
-    return idx, mask
-
-
 class Packed(NamedTuple):
     """A compaction's lists, sorted counts and block overflows (short ones: None unless split)."""
 
@@ -333,135 +331,194 @@ class Packed(NamedTuple):
     short_over: jnp.ndarray | None = None
 
 
-def _pack_blocks(j, keep, layout, self_idx):
-    """(PairList, sorted counts, overflow of a block) of the ``keep`` entries of ``j``."""
-    count = jnp.sum(keep, axis=1).astype(jnp.int32)
+def _slots(row, keep, n: int):
+    """Rank of every kept entry among the kept entries of its row (entries grouped by row),
+    and the kept count of every row ([n + 1], the last for the unused row n)."""
+    keep = keep.astype(jnp.int32)
+    before = jnp.cumsum(keep, dtype=jnp.int32) - keep
+    first = jax.ops.segment_min(before, row, num_segments=n + 1)
+    return before - first[row], jax.ops.segment_sum(keep, row, num_segments=n + 1)
+
+
+def _segments(big: SearchResult, keep_own, keep_rev, n: int):
+    """(row, col, slot, keep) of both segments of ``big`` and the kept count of every row."""
+    slot_own, count_own = _slots(big.own_row, keep_own, n)
+    slot_rev, count_rev = _slots(big.rev_row, keep_rev, n)
+    slot_rev = slot_rev + count_own[big.rev_row]
+    segments = (
+        (big.own_row, big.own_col, slot_own, keep_own),
+        (big.rev_row, big.rev_col, slot_rev, keep_rev),
+    )
+    return segments, (count_own + count_rev)[:n]
+
+
+def _scatter(idx, mask, local, segments, in_rows, width):
+    """Write the kept entries of ``segments`` whose row is ``in_rows`` at (local row, slot)."""
+    for row, col, slot, keep in segments:
+        ok = keep & in_rows[row] & (slot < width)
+        r = jnp.where(ok, local[row], idx.shape[0])  # out of range: dropped
+        idx = idx.at[r, slot].set(col, mode="drop")
+        mask = mask.at[r, slot].set(True, mode="drop")
+    return idx, mask
+
+
+def _pack_blocks(segments, count, layout, n: int):
+    """(PairList, sorted counts, overflow of a block) of the kept entries of ``segments``."""
+    self_idx = jnp.arange(n, dtype=jnp.int32)
+    every = jnp.ones((n + 1,), bool).at[n].set(False)
     if len(layout) == 1:
         width = layout[0][1]
-        idx, mask = _pack(j, keep, self_idx, width)
+        idx = jnp.broadcast_to(self_idx[:, None], (n, width))
+        mask = jnp.zeros((n, width), bool)
+        local = jnp.concatenate([self_idx, jnp.array([n], jnp.int32)])
+        idx, mask = _scatter(idx, mask, local, segments, every, width)
         return PairList((Block(None, idx, mask),), None), jnp.sort(count), count.max() > width
-    order = jnp.argsort(count, stable=True).astype(j.dtype)
+    order = jnp.argsort(count, stable=True).astype(jnp.int32)
     ranked = count[order]
+    rank = jnp.full((n + 1,), n, jnp.int32).at[order].set(self_idx)
     blocks, over, start = [], jnp.zeros((), bool), 0
     for rows_b, width in layout:
         rows = order[start : start + rows_b]
-        idx, mask = _pack(j[rows], keep[rows], rows, width)
+        local = rank - start
+        in_rows = (local >= 0) & (local < rows_b)
+        idx = jnp.broadcast_to(rows[:, None], (rows_b, width))
+        mask = jnp.zeros((rows_b, width), bool)
+        idx, mask = _scatter(idx, mask, local, segments, in_rows, width)
         blocks.append(Block(rows, idx, mask))
         over = over | (ranked[start + rows_b - 1] > width)
         start += rows_b
-    inverse = jnp.zeros(j.shape[0], j.dtype).at[order].set(self_idx)
-    return PairList(tuple(blocks), inverse), ranked, over
+    return PairList(tuple(blocks), rank[:n]), ranked, over
 
 
-def _compact(big_idx, pos, h, spec: NeighbourSpec) -> Packed:
+def _within(big: SearchResult, pos, h, scale, skin, box):
+    """Which entries of each segment of ``big`` lie within scale max(h_i, h_j) + skin."""
+    n = pos.shape[0]
+    keep = []
+    for row, col in ((big.own_row, big.own_col), (big.rev_row, big.rev_col)):
+        valid = row < n
+        i, j = jnp.where(valid, row, 0), jnp.where(valid, col, 0)
+        r2 = sum(minimum_image(pos[i, k] - pos[j, k], box) ** 2 for k in range(pos.shape[1]))
+        reach = scale * jnp.maximum(h[i], h[j]) + skin
+        keep.append(valid & (r2 < reach * reach))
+    return keep
+
+
+def _compact(big: SearchResult, pos, h, spec: NeighbourSpec) -> Packed:
     """Keep pairs with r < reach max(h_i, h_j)(1 + margin) + compact skin, packed into row
     blocks (and, for a split spec, those with r < max(h_i, h_j)(1 + margin) + compact skin
     into the short list's blocks)."""
     n = pos.shape[0]
-    valid = big_idx < n
-    self_idx = jnp.arange(n, dtype=big_idx.dtype)
-    j = jnp.where(valid, big_idx, self_idx[:, None])
-    _, r2 = pair_separations(pos, j, spec.box)
-    base = jnp.maximum(h[:, None], h[j]) * (1.0 + spec.margin)
-    reach = base
-    if spec.split:  # static: the default list compiles as before
-        reach = spec.reach * base
-    reach = reach + spec.pair_skin
-    keep = valid & (r2 < reach * reach)
-    long = _pack_blocks(j, keep, spec.layout(n), self_idx)
+    scale = (1.0 + spec.margin) * spec.reach
+    keep = _within(big, pos, h, scale, spec.pair_skin, spec.box)
+    segments, count = _segments(big, *keep, n)
+    long = _pack_blocks(segments, count, spec.layout(n), n)
     if not spec.split:
         return Packed(*long)
-    short_reach = base + spec.pair_skin
-    keep_short = valid & (r2 < short_reach * short_reach)
-    return Packed(*long, *_pack_blocks(j, keep_short, spec.short_layout(n), self_idx))
+    keep = _within(big, pos, h, 1.0 + spec.margin, spec.pair_skin, spec.box)
+    segments, count = _segments(big, *keep, n)
+    return Packed(*long, *_pack_blocks(segments, count, spec.short_layout(n), n))
 
 
 @functools.partial(jax.jit, static_argnames="spec")
-def _compact_jit(big_idx, pos, h, spec):
-    return _compact(big_idx, pos, h, spec)
-
-
-@contextlib.contextmanager
-def quiet_jaxmd():
-    """jax-md's list scatters int64 counts into int32 buffers under x64 (harmless): keep its
-    FutureWarning from the user's notebook, only around jax-md's own calls."""
-    with warnings.catch_warnings():
-        warnings.filterwarnings("ignore", "scatter inputs have incompatible types", FutureWarning)
-        yield
+def row_counts(big: SearchResult, pos, h, spec: NeighbourSpec):
+    """The sorted per-particle counts the compact lists of ``spec`` would hold (the long
+    list's, and the short list's or None), for planning their row blocks (host side)."""
+    n = pos.shape[0]
+    scale = (1.0 + spec.margin) * spec.reach
+    long = jnp.sort(_segments(big, *_within(big, pos, h, scale, spec.pair_skin, spec.box), n)[1])
+    if not spec.split:
+        return long, None
+    keep = _within(big, pos, h, 1.0 + spec.margin, spec.pair_skin, spec.box)
+    return long, jnp.sort(_segments(big, *keep, n)[1])
 
 
 class NeighbourBuilder:
-    """Holds the static jax-md function for one :class:`NeighbourSpec`."""
+    """Builds, re-compacts and updates the lists of one :class:`NeighbourSpec` (with a grid)."""
 
     def __init__(self, spec: NeighbourSpec, n: int, dim: int):
         spec.layout(n)  # the blocks fit n particles
-        self.spec = spec
-        self.fn = _jaxmd_fn(spec, n, dim)
+        if spec.grid is None:
+            raise ValueError("the spec has no cell grid yet: plan it with jaxsph.sizing")
+        self.spec, self.n, self.dim = spec, n, dim
+        self._allocate = jax.jit(self._build)
 
     def allocate(self, pos, h) -> Neighbours:
-        """Build on the host (outside jit), sizing the jax-md list for ``pos``."""
-        with quiet_jaxmd():
-            big = self.fn.allocate(pos, extra_capacity=self.spec.extra_capacity)
-        return self.compact(big, pos, h)
+        """A fresh list at ``pos`` (host side; compiled once per spec)."""
+        return self._allocate(pos, h)
 
-    def compact(self, big: partition.NeighborList, pos, h) -> Neighbours:
-        """Neighbours from an existing jax-md list ``big`` built at ``pos`` (host side)."""
-        packed = _compact_jit(big.idx, pos, h, self.spec)
-        return self._packed(big, pos, pos, h, packed, None, 0, 0)
+    def compact(self, big: SearchResult, pos, h) -> Neighbours:
+        """A fresh record whose compact lists are packed from an existing big list ``big``
+        (host side; ``big`` must hold the pairs, e.g. built at ``pos`` with this spec)."""
+        packed = jax.jit(_compact, static_argnames="spec")(big, pos, h, self.spec)
+        return self._packed(big, pos, h, pos, h, packed, None, 0, 0)
+
+    def _build(self, pos, h, prev=None, n_rebuilds=0, n_compactions=0) -> Neighbours:
+        spec = self.spec
+        big = search(pos, spec.radius(h), spec.grid)
+        packed = _compact(big, pos, h, spec)
+        return self._packed(big, pos, h, pos, h, packed, prev, n_rebuilds, n_compactions)
 
     def rebuild(self, nbrs: Neighbours, pos, h) -> Neighbours:
         """Rebuild both lists at ``pos`` (jit-safe); statistics and trouble flags accumulate."""
-        forced = nbrs.big.set(reference_position=pos + 0.5 * self.spec.box)
-        with quiet_jaxmd():  # traced once per compiled step
-            big = self.fn.update(pos, forced)
-        packed = _compact(big.idx, pos, h, self.spec)
-        return self._packed(big, pos, pos, h, packed, nbrs, nbrs.n_rebuilds + 1, nbrs.n_compactions)
+        return self._build(pos, h, nbrs, nbrs.n_rebuilds + 1, nbrs.n_compactions)
 
     def recompact(self, nbrs: Neighbours, pos, h) -> Neighbours:
-        """Re-compact at ``pos`` from the standing jax-md list (jit-safe; valid only where
+        """Re-compact at ``pos`` from the standing big list (jit-safe; valid only where
         :meth:`due` says the big list still holds every pair kept)."""
-        packed = _compact(nbrs.big.idx, pos, h, self.spec)
+        packed = _compact(nbrs.big, pos, h, self.spec)
         return self._packed(
-            nbrs.big, nbrs.big_pos, pos, h, packed, nbrs, nbrs.n_rebuilds, nbrs.n_compactions + 1
+            nbrs.big,
+            nbrs.big_pos,
+            nbrs.h_big,
+            pos,
+            h,
+            packed,
+            nbrs,
+            nbrs.n_rebuilds,
+            nbrs.n_compactions + 1,
         )
 
     def _packed(
-        self, big, big_pos, pos, h, packed: Packed, prev, n_rebuilds, n_compactions
+        self, big, big_pos, h_big, pos, h, packed: Packed, prev, n_rebuilds, n_compactions
     ) -> Neighbours:
         """The :class:`Neighbours` record of a compacted list, merged with the statistics and
         trouble flags of ``prev`` (None: a fresh list)."""
-        spec = self.spec
         over = packed.over if packed.short is None else packed.over | packed.short_over
         counts, short_counts = packed.ranked, packed.short_ranked
         max_count = packed.ranked[-1]
-        overflow = over | big.did_buffer_overflow.astype(bool)
-        short = jnp.max(h) * (1 + spec.margin) * spec.reach > spec.r_list
+        stats = big.stats
+        overflow = over | big.overflow(self.spec.grid)
+        short = jnp.zeros((), bool)
         if prev is not None:
             counts = jnp.maximum(prev.counts, counts)
             if short_counts is not None:
                 short_counts = jnp.maximum(prev.short_counts, short_counts)
             max_count = jnp.maximum(prev.max_count, max_count)
+            stats = jnp.maximum(prev.search, stats)
             overflow = overflow | prev.overflow
-            short = short | prev.cutoff_short
+            short = prev.cutoff_short
+        keep_big = self.spec.two_level
         return Neighbours(
             pairs=packed.pairs,
             h_ref=h,
             ref_pos=pos,
-            big=big,
-            big_pos=big_pos,
+            big=big if keep_big else None,
+            big_pos=big_pos if keep_big else None,
+            h_big=h_big if keep_big else None,
             n_rebuilds=jnp.asarray(n_rebuilds, jnp.int32),
             n_compactions=jnp.asarray(n_compactions, jnp.int32),
             max_count=max_count,
             overflow=overflow,
             cutoff_short=short,
             counts=counts,
+            search=stats,
             short=packed.short,
             short_counts=short_counts,
         )
 
     def due(self, nbrs: Neighbours, pos, h):
         """(compact, rebuild): scalar bools, whether this step re-compacts from the standing
-        jax-md list or rebuilds both lists (never both; see the module docstring).
+        big list or rebuilds both lists (never both; see the module docstring).
 
         ``h`` is the predicted smoothing length of this step."""
         spec = self.spec
@@ -472,9 +529,9 @@ class NeighbourBuilder:
             return jnp.zeros((), bool), moved | grew
         pos, h = jax.lax.stop_gradient(pos), jax.lax.stop_gradient(h)
         due = grew | (_travel(pos, nbrs.ref_pos, spec.box) > spec.compact_skin)
-        need = jnp.max(h) * (1.0 + spec.margin) * spec.reach + spec.compact_skin
-        holds = _travel(pos, nbrs.big_pos, spec.box) + need <= (1.0 - 1e-5) * (
-            spec.r_list + spec.skin
+        rounding = 1e-5 * jnp.max(spec.radius(nbrs.h_big))
+        holds = jnp.all(h <= nbrs.h_big * (1.0 + spec.margin)) & (
+            _travel(pos, nbrs.big_pos, spec.box) + spec.compact_skin + rounding <= spec.skin
         )
         return due & holds, due & ~holds
 
@@ -508,6 +565,7 @@ def _travel(pos, ref, box):
 __all__ = [
     "MIN_BLOCK_GAIN",
     "Block",
+    "Grid",
     "NeighbourBuilder",
     "NeighbourSpec",
     "Neighbours",
@@ -517,6 +575,6 @@ __all__ = [
     "minimum_image",
     "pair_separations",
     "plan_blocks",
-    "quiet_jaxmd",
+    "row_counts",
     "row_values",
 ]

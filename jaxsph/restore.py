@@ -19,6 +19,7 @@ from jaxsph.density import nominal_h
 from jaxsph.errors import Status
 from jaxsph.io import CheckpointError, load_checkpoint
 from jaxsph.io.checkpoints import FORMAT_NAME
+from jaxsph.memory import guard
 from jaxsph.neighbours import NeighbourSpec
 from jaxsph.simulation import Simulation
 from jaxsph.state import State
@@ -27,13 +28,8 @@ from jaxsph.step import Carry
 
 def capacity(sim: Simulation, carry: Carry) -> dict[str, Any]:
     """Neighbour sizes a restart needs to rebuild the same compiled step."""
-    big = carry.nbrs.big
-    return {
-        "n": int(sim.n),
-        "spec": dataclasses.asdict(sim.spec),
-        "max_occupancy": int(big.max_occupancy),
-        "cell_list_capacity": big.cell_list_capacity,
-    }
+    del carry  # the spec holds every static size of the lists
+    return {"n": int(sim.n), "spec": dataclasses.asdict(sim.spec)}
 
 
 def read_checkpoint_meta(path) -> dict[str, Any]:
@@ -80,27 +76,22 @@ def restore(path, meta: Mapping[str, Any], cfg: Config, dtype):
             f"{path}: positions are {meta['leaf_dtypes'][0]} but the run's dtype is "
             f"{np.dtype(dtype)}; the checkpoint does not belong to this run"
         )
-    sim = Simulation(cfg, NeighbourSpec(**cap["spec"]), int(cap["n"]))
+    spec = NeighbourSpec(**cap["spec"])
+    guard(cfg, spec, int(cap["n"]), itemsize=np.dtype(dtype).itemsize)  # before any allocation
+    sim = Simulation(cfg, spec, int(cap["n"]))
     ck = load_checkpoint(path, _template_carry(sim, cap, meta["leaf_dtypes"]))
     return sim, ck.state, ck
 
 
 def _template_carry(sim: Simulation, cap: Mapping[str, Any], leaf_dtypes) -> Carry:
     """A Carry of the saved tree structure: scalar placeholders of the stored leaf dtypes, the
-    row blocks of this simulation's spec and a jax-md list of its builder with the saved static
-    capacities."""
+    row blocks and search buffers of this simulation's spec."""
     n, dim, box = sim.n, sim.cfg.dim, sim.cfg.box
     dtype = jnp.dtype(leaf_dtypes[0])
     rng = np.random.default_rng(0)
     pos = jnp.asarray(rng.uniform(0.0, box, (n, dim)), dtype)
     h = jnp.full((n,), nominal_h(1.0, box**dim / n, sim.cfg.n_ngb, dim), dtype)
-    nbrs = sim.builder.allocate(pos, h)  # the tree structure of this spec's row blocks
-    big = dataclasses.replace(
-        nbrs.big,
-        max_occupancy=int(cap["max_occupancy"]),
-        cell_list_capacity=cap["cell_list_capacity"],
-    )
-    nbrs = nbrs._replace(big=big)
+    nbrs = jax.eval_shape(sim.builder.allocate, pos, h)  # the tree structure, not computed
     fields = dict.fromkeys(State._fields, 0)
     if not sim.cfg.use_cohesion:
         fields["rho_coh"] = None  # no leaf: the default run's checkpoint is unchanged

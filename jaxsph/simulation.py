@@ -96,7 +96,7 @@ def setup(cfg: Config, pos, mass, *, vel=None, u=None, T=None, ids=None, dtype=N
     """Initial state, neighbours and a :class:`Simulation` for particles at ``pos``.
 
     **Arguments:** ``pos`` [N, d] in [0, box); ``mass`` [N] or scalar; either ``u`` [N] or
-    ``T`` (scalar or [N]; then u = k_B T - a rho with the SPH density, sheet open point 6).
+    ``T`` (scalar or [N]; then u = k_B T - a rho with the SPH density, docs/equations.md §12).
 
     **Returns:** ``(sim, carry)`` with ``carry`` a :class:`Carry`.
     """

@@ -14,19 +14,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .cell_search import grown_grid, plan_grid, search
 from .config import Config, Params
 from .density import h_tolerance, nominal_h, solve_h
 from .kernel import volume_factor
-from .memory import guard_search, largest_h
-from .neighbours import NeighbourBuilder, Neighbours, NeighbourSpec, plan_blocks
+from .memory import guard_search
+from .neighbours import NeighbourBuilder, Neighbours, NeighbourSpec, plan_blocks, row_counts
 from .state import State
-
-
-def _sized_spec(cfg: Config, h_reach, k_max: int, base: NeighbourSpec | None = None):
-    """A spec whose jax-md cutoff covers smoothing lengths up to ``h_reach`` (1 + margin)."""
-    spec = base or initial_spec(h_reach, cfg.box, cfg)
-    r_list = float(jnp.max(h_reach)) * (1.0 + spec.margin) * 1.15 * spec.reach
-    return spec.grown(r_list=max(r_list, spec.r_list), k_max=k_max)
 
 
 def _plan(cfg: Config, nbrs: Neighbours, multiplier: float):
@@ -42,54 +36,82 @@ def _plan_short(cfg: Config, spec: NeighbourSpec, nbrs: Neighbours, multiplier: 
     return plan_blocks(np.asarray(nbrs.short_counts), cfg.neighbour_blocks, multiplier)
 
 
-def _fit_neighbours(cfg: Config, pos, h, spec: NeighbourSpec, big=None):
-    """A neighbour list at ``pos`` with h_ref = ``h`` that does not overflow, its row blocks
-    planned from its counts (:func:`~jaxsph.neighbours.plan_blocks`).
+def with_grid(cfg: Config, spec: NeighbourSpec, pos, h) -> NeighbourSpec:
+    """``spec`` with a cell grid sized for the search of ``h`` at ``pos`` (host side; the
+    search buffers are measured, :func:`~jaxsph.cell_search.plan_grid`)."""
+    grid = plan_grid(pos, spec.radius(jnp.asarray(h)), spec.box, cfg.capacity_multiplier)
+    return spec.grown(grid=grid)
 
-    Reuses the jax-md list ``big`` when it still reaches far enough (only re-compacts).
+
+def common_grid(cfg: Config, spec: NeighbourSpec, states) -> NeighbourSpec:
+    """``spec`` with search buffers that hold the search of every state in ``states`` (the
+    members of an ensemble share one grid; its cells are ``spec``'s)."""
+    grid = spec.grid
+    for s in states:
+        grid = plan_grid(s.pos, spec.radius(s.h), spec.box, cfg.capacity_multiplier, grid)
+    return spec.grown(grid=grid)
+
+
+def fit_neighbours(cfg: Config, pos, h, spec: NeighbourSpec):
+    """A neighbour list at ``pos`` with h_ref = ``h`` that does not overflow: one cell search
+    (its buffers grown until it holds every pair), the row blocks planned from the counts it
+    gives (:func:`~jaxsph.neighbours.plan_blocks`), then the compact lists packed from it.
+    Every allocation is first checked against the memory limit (:func:`jaxsph.memory.guard`).
     """
+    n = pos.shape[0]
+    if spec.grid is None:
+        spec = with_grid(cfg, spec, pos, h)
+    radius = spec.radius(jnp.asarray(h))
     for _ in range(20):
-        builder = NeighbourBuilder(spec, pos.shape[0], cfg.dim)
-        if big is not None and float(jnp.max(h)) * (1 + spec.margin) * spec.reach <= spec.r_list:
-            nbrs = builder.compact(big, pos, h)
-        else:
-            guard_search(cfg, pos, spec)  # one-line ConfigError if it cannot fit
-            nbrs = builder.allocate(pos, h)
-        k_fit, blocks = _plan(cfg, nbrs, cfg.capacity_multiplier)
-        short_fit = _plan_short(cfg, spec, nbrs, cfg.capacity_multiplier)
-        if not bool(nbrs.overflow) and not bool(nbrs.cutoff_short):
-            if (k_fit, blocks, *short_fit) == (
-                spec.k_max,
-                spec.blocks,
-                spec.short_k_max,
-                spec.short_blocks,
-            ):
-                return spec, nbrs
-            # re-pack into the planned blocks, same jax-md list
-            spec, big = spec.grown(k_max=k_fit, blocks=blocks), nbrs.big
-            spec = spec.grown(short_k_max=short_fit[0], short_blocks=short_fit[1])
+        guard_search(cfg, pos, spec)  # one-line ConfigError if it cannot fit
+        big = _search(pos, radius, spec.grid)
+        if bool(big.overflow(spec.grid)):
+            spec = spec.grown(grid=grown_grid(spec.grid, big.stats))
             continue
-        big = None if bool(nbrs.big.did_buffer_overflow) or bool(nbrs.cutoff_short) else nbrs.big
-        spec = spec.grown(k_max=max(k_fit, spec.k_max), blocks=blocks)
-        spec = spec.grown(
-            short_k_max=max(short_fit[0], spec.short_k_max), short_blocks=short_fit[1]
-        )
-        if bool(nbrs.cutoff_short):
-            spec = _sized_spec(cfg, h, spec.k_max, spec)
-        if bool(nbrs.big.did_buffer_overflow):
-            spec = spec.grown(extra_capacity=max(16, 2 * spec.extra_capacity))
+        long, short = row_counts(big, pos, h, spec)
+        k_fit, blocks = plan_blocks(np.asarray(long), cfg.neighbour_blocks, cfg.capacity_multiplier)
+        spec = spec.grown(k_max=k_fit, blocks=blocks)
+        if short is not None:
+            short_fit = plan_blocks(
+                np.asarray(short), cfg.neighbour_blocks, cfg.capacity_multiplier
+            )
+            spec = spec.grown(short_k_max=short_fit[0], short_blocks=short_fit[1])
+        guard_search(cfg, pos, spec)
+        nbrs = NeighbourBuilder(spec, n, cfg.dim).compact(big, pos, h)
+        if not bool(nbrs.overflow):
+            return spec, nbrs
     raise RuntimeError("could not size the neighbour list")
+
+
+_search = jax.jit(search, static_argnames="grid")
+
+
+def local_h(pos, mass, box: float, n_ngb: float, dim: int) -> np.ndarray:
+    """A first guess of every particle's h (host side): the fixed-kernel-mass h at the density
+    of the 3^d cells around its own, cells about the nominal h wide."""
+    mass = np.broadcast_to(np.asarray(mass, np.float64), pos.shape[:1])
+    h_bar = float(nominal_h(mass.sum() / box**dim, mass.mean(), n_ngb, dim))
+    per_side = max(3, int(box / h_bar))
+    cell = box / per_side
+    ids = np.floor(np.asarray(pos, np.float64) / cell).astype(np.int64) % per_side
+    flat = np.ravel_multi_index(tuple(ids.T), (per_side,) * dim)
+    block = np.bincount(flat, mass, per_side**dim).reshape((per_side,) * dim)
+    for axis in range(dim):  # the sum over the 3^d cells around each (periodic)
+        block = block + np.roll(block, 1, axis) + np.roll(block, -1, axis)
+    rho = block.reshape(-1)[flat] / (3.0 * cell) ** dim
+    return np.asarray(nominal_h(rho, mass, n_ngb, dim))
 
 
 def initial_density(cfg: Config, pos, mass, params: Params):
     """Converged h, rho, f for particles at ``pos``; returns (spec, nbrs, DensityResult).
 
-    One jax-md allocation reaching 1.4 x the nominal h serves the whole solve; the compact
-    list is then re-packed at the converged h (rebuilt only if h moved further).
+    The solve starts from :func:`local_h`; one list reaching 1.3 times that serves it (1.5
+    times farther for the particles whose h hit its cap); the list is then rebuilt at the
+    converged h.
     """
-    n, dim = pos.shape
-    rho_bar = float(jnp.sum(mass)) / cfg.box**dim
-    h0 = jnp.full((n,), nominal_h(rho_bar, float(jnp.mean(mass)), cfg.n_ngb, dim), pos.dtype)
+    dim = pos.shape[1]
+    h0 = jnp.asarray(local_h(np.asarray(pos), np.asarray(mass), cfg.box, cfg.n_ngb, dim))
+    h0 = h0.astype(pos.dtype)
     tol = h_tolerance(cfg, pos.dtype)
     solve = jax.jit(
         lambda p, m, hh, pairs, cap: solve_h(
@@ -105,33 +127,32 @@ def initial_density(cfg: Config, pos, mass, params: Params):
             cfg.h_extra_iters,
         )
     )
-    reach = 1.4 * h0
-    spec = _sized_spec(cfg, reach, 8)
-    # before any allocation: the solve's last list must reach the vapour's large h
-    h_big = largest_h(np.asarray(pos), np.asarray(mass), cfg.box, cfg.n_ngb, dim)
-    guard_search(cfg, pos, _sized_spec(cfg, np.array([h_big]), 8, spec))
-    big = None
+    reach = 1.3 * h0
+    spec = initial_spec(reach, cfg.box, cfg)
     for _ in range(10):
-        spec, nbrs = _fit_neighbours(cfg, pos, reach, spec, big)
+        spec, nbrs = fit_neighbours(cfg, pos, reach, spec)
         cap = nbrs.h_ref * (1.0 + spec.margin)
         dens = solve(pos, mass, h0, nbrs.hydro, cap)
         if not bool(jnp.any(dens.h >= cap)) and float(jnp.max(dens.residual)) <= tol:
             break
-        reach, big = 1.5 * reach, None
-        spec = _sized_spec(cfg, reach, spec.k_max, spec)
-    spec = _with_compact_skin(cfg, spec, dens.h)  # a fraction of the converged mean h
-    spec, nbrs = _fit_neighbours(cfg, pos, dens.h, spec, nbrs.big)
+        # the vapour's h outgrew the list: reach 1.5 times farther where h hit its cap (the
+        # grid's cells are kept, its buffers grow if they must: fewer compilations)
+        reach = jnp.where(dens.h >= cap, 1.5 * reach, reach)
+        spec = initial_spec(reach, cfg.box, cfg).grown(grid=spec.grid)
+    spec = initial_spec(dens.h, cfg.box, cfg)  # skins: fractions of the converged mean h
+    spec, nbrs = fit_neighbours(cfg, pos, dens.h, spec)
     return spec, nbrs, dens
 
 
 def _with_compact_skin(cfg: Config, spec: NeighbourSpec, h) -> NeighbourSpec:
     """``spec`` with the compact skin ``cfg.compact_skin`` mean(``h``), times λ^d with the
-    cohesion option (at most its skin; ``Config`` docstring)."""
+    cohesion option (``Config`` docstring); the big list's skin is at least twice that, so
+    that particles may travel as far again before the next cell search."""
     if cfg.compact_skin is None:
         return spec
     scale = float(cfg.cohesion_range) ** cfg.dim
-    skin = min(cfg.compact_skin * scale * float(np.mean(np.asarray(h))), spec.skin)
-    return dataclasses.replace(spec, compact_skin=skin)
+    compact = cfg.compact_skin * scale * float(np.mean(np.asarray(h)))
+    return dataclasses.replace(spec, compact_skin=compact, skin=max(spec.skin, 2.0 * compact))
 
 
 def support_estimate(cfg: Config, n: int) -> float:
@@ -140,15 +161,18 @@ def support_estimate(cfg: Config, n: int) -> float:
 
 
 def grown_spec(cfg: Config, spec: NeighbourSpec, nbrs: Neighbours, state: State) -> NeighbourSpec:
-    """A larger spec after ``nbrs`` reported trouble (overflow or too short a reach).
+    """A larger spec after ``nbrs`` reported trouble (overflow or an h at its cap).
 
     The row blocks are re-planned from the counts of every rebuild since ``nbrs`` was
-    allocated (:func:`~jaxsph.neighbours.plan_blocks`); the widest block never narrows."""
-    k_fit, blocks = _plan(cfg, nbrs, spec.capacity_multiplier)
+    allocated (:func:`~jaxsph.neighbours.plan_blocks`); the widest block never narrows; the
+    search buffers grow past the largest counts recorded."""
+    k_fit, blocks = _plan(cfg, nbrs, cfg.capacity_multiplier)
     k_max = max(spec.k_max, k_fit)
-    short_k, short_blocks = _plan_short(cfg, spec, nbrs, spec.capacity_multiplier)
+    short_k, short_blocks = _plan_short(cfg, spec, nbrs, cfg.capacity_multiplier)
     short_k = max(spec.short_k_max, short_k)
-    unchanged = (k_max, blocks, short_k, short_blocks) == (
+    grid = grown_grid(spec.grid, nbrs.search)
+    unchanged = (grid, k_max, blocks, short_k, short_blocks) == (
+        spec.grid,
         spec.k_max,
         spec.blocks,
         spec.short_k_max,
@@ -157,48 +181,45 @@ def grown_spec(cfg: Config, spec: NeighbourSpec, nbrs: Neighbours, state: State)
     if bool(nbrs.overflow) and unchanged:
         k_max = math.ceil(spec.k_max * 1.5)
         short_k = math.ceil(spec.short_k_max * 1.5)
-    extra = spec.extra_capacity
-    if bool(nbrs.big.did_buffer_overflow):
-        extra = max(2 * extra, 16)
-    margin, r_list = spec.margin, spec.r_list
+    margin = old_margin = spec.margin
     if bool(nbrs.cutoff_short):
         margin = min(2.0 * margin, 0.5)
-        r_list = max(r_list * 1.3, float(jnp.max(state.h)) * (1 + margin) * 1.15 * spec.reach)
-    return spec.grown(
-        r_list=r_list,
+    spec = spec.grown(
         k_max=k_max,
         margin=margin,
-        extra_capacity=extra,
         blocks=blocks,
         short_k_max=short_k,
         short_blocks=short_blocks,
+        grid=grid,
     )
+    if margin != old_margin:  # a wider margin searches farther: measure the buffers again
+        spec = with_grid(cfg, spec, state.pos, state.h)
+    return spec
 
 
 def widened_spec(spec: NeighbourSpec, nbrs: Neighbours, n: int) -> NeighbourSpec:
-    """More room in both lists (jax-md dense and compact: every row block 1.25 times wider,
-    with 1.25 times the rows above each block boundary), for a failure that a dropped pair may
-    have caused without raising an overflow flag."""
-    extra = max(16, 2 * spec.extra_capacity, int(nbrs.big.max_occupancy) // 2)
-    return spec.widened(1.25, n).grown(extra_capacity=extra)
+    """More room in every list (every row block 1.25 times wider, with 1.25 times the rows
+    above each block boundary, and the search buffers 1.25 times larger), for a failure that
+    a dropped pair may have caused without raising an overflow flag."""
+    del nbrs
+    grid = spec.grid
+    grid = dataclasses.replace(
+        grid,
+        cand_cap=math.ceil(1.25 * grid.cand_cap),
+        pair_cap=math.ceil(1.25 * grid.pair_cap),
+        extra_cap=math.ceil(1.25 * grid.extra_cap),
+    )
+    return spec.widened(1.25, n).grown(grid=grid)
 
 
-def initial_spec(h, box, cfg, k_max=None) -> NeighbourSpec:
-    """Sizes for a start with smoothing lengths ``h`` (host arrays)."""
+def initial_spec(h, box, cfg) -> NeighbourSpec:
+    """Sizes for a start with smoothing lengths ``h`` (host arrays); no grid yet."""
     h = np.asarray(h)
-    margin = cfg.h_margin
-    reach = float(cfg.cohesion_range)  # the cohesion pass needs pairs within λ h
-    r_list = float(h.max()) * (1.0 + margin) * 1.15 * reach
-    skin = cfg.skin * float(h.mean())
-    if k_max is None:
-        k_max = 8
     spec = NeighbourSpec(
         box=float(box),
-        r_list=r_list,
-        skin=skin,
-        margin=margin,
-        k_max=int(k_max),
-        capacity_multiplier=cfg.capacity_multiplier,
-        reach=reach,
+        skin=cfg.skin * float(h.mean()),
+        margin=cfg.h_margin,
+        k_max=8,
+        reach=float(cfg.cohesion_range),  # the cohesion pass needs pairs within λ h
     )
     return _with_compact_skin(cfg, spec, h)

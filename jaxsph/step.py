@@ -1,4 +1,4 @@
-"""One time step: kick-drift-kick leapfrog assembled from the enabled terms (sheet §7).
+"""One time step: kick-drift-kick leapfrog from the enabled terms (docs/equations.md §7).
 
 - dynamic runs: kick, drift, neighbour update, h solve (Eqs. 5, 7), [the long-range density
   pass of ``cohesion_range`` > 1, :mod:`jaxsph.cohesion`], EOS, one pair pass for Eqs. 6, 8

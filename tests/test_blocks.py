@@ -36,7 +36,7 @@ def test_plan_of_a_liquid_and_its_vapour():
     homogeneous = np.random.default_rng(0).integers(60, 91, 1000)
     assert plan_blocks(homogeneous, 3, 1.15)[1] == ()
     # the driver's blind regrowth: 1.25x the widths and 1.25x the 119 rows above the boundary
-    spec = NeighbourSpec(box=1.0, r_list=0.1, skin=0.01, margin=0.04, k_max=464, blocks=[[881, 50]])
+    spec = NeighbourSpec(box=1.0, skin=0.01, margin=0.04, k_max=464, blocks=[[881, 50]])
     assert spec.widened(1.25, 1000).layout(1000) == ((851, 63), (149, 580))
 
 
@@ -78,31 +78,12 @@ def test_blocks_partition_the_single_padded_list(two_phase):
     np.testing.assert_array_equal(np.sort(rows), np.arange(n))
     # listed slots: the liquid rows are ~3x narrower than the vapour rows next to the slab
     assert sim.spec.slots(n) < 0.6 * n * sim.spec.k_max
-    # the one-block list of the same jax-md list holds exactly the same pairs in the same order
+    # the one-block list of the same big list holds exactly the same pairs in the same order
     single = NeighbourBuilder(sim.spec.grown(blocks=()), n, 2)
     one = single.compact(nbrs.big, carry.state.pos, nbrs.h_ref).pairs.blocks[0]
     idx, mask = nbrs.pairs.padded()
     np.testing.assert_array_equal(np.asarray(idx), np.asarray(one.idx))
     np.testing.assert_array_equal(np.asarray(mask), np.asarray(one.mask))
-
-
-def test_cell_list_and_all_pairs_search_find_the_same_pairs(two_phase, monkeypatch):
-    # The jax-md candidate search is all-pairs or by cells depending on the cell count
-    # (neighbours.use_cell_list). Both must give exactly the same compact list: a pair lost by
-    # either would change the physics. Sorted per row, since candidate order may differ.
-    from jaxsph import neighbours
-
-    sim, carry = two_phase
-    lists = {}
-    for cells in (True, False):
-        monkeypatch.setattr(neighbours, "use_cell_list", lambda *a, c=cells: c)
-        builder = NeighbourBuilder(sim.spec, sim.n, 2)
-        nb = builder.allocate(carry.state.pos, carry.nbrs.h_ref)
-        idx, mask = (np.asarray(x) for x in nb.pairs.padded())
-        lists[cells] = np.sort(np.where(mask, idx, -1), axis=1)
-        assert not bool(nb.overflow)
-    assert np.count_nonzero(lists[True] >= 0) > 40 * sim.n  # > 40 listed pairs per particle
-    np.testing.assert_array_equal(lists[True], lists[False])
 
 
 def _close(a, b):

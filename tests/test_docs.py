@@ -83,13 +83,7 @@ def test_a_mistyped_key_gets_the_closest_known_keys():
 
 #: Files that still cite documents outside the repository and are being rewritten; remove a
 #: name from here once its file is clean (the test then keeps it clean).
-PENDING = {
-    "benchmarks/profile_step.py",
-    "benchmarks/step_throughput.py",
-    "jaxsph/scenes/glass.py",
-    "jaxsph/simulation.py",
-    "jaxsph/step.py",
-}
+PENDING: set[str] = set()
 OUTSIDE = re.compile(r"shared/|sheet §|physics sheet|sheet open point|issue #\d")
 
 

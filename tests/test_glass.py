@@ -8,6 +8,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from jaxsph.neighbours import NeighbourBuilder
 from jaxsph.scenes import glass as g
 from jaxsph.scenes.lattice import lattice
 
@@ -80,12 +81,15 @@ def test_overflow_is_redone():
     dim, n, k, _ = 2, *SMALL[2]
     h0 = g.support_radius(dim, n, k)
     start = jnp.asarray(g.random_positions(dim, n, 0))
-    tight = g.Dynamics(dim, n, 1.0, h0, capacity=0.7)
-    assert g._compiled(tight)[0].allocate(start).did_buffer_overflow
+    dyn = g.Dynamics(dim, n, 1.0, h0)
+    spec, nbrs = g._neighbour_spec(dyn, start)
+    tight = spec.grown(k_max=spec.k_max // 2)
+    tight_nbrs = NeighbourBuilder(tight, n, dim).allocate(start, nbrs.h_ref)
+    assert bool(tight_nbrs.overflow)
     run = dict(steps=100, p_min=3e-3, p_half=35.0, tol=0.01, patience=2, log=None)
     np.testing.assert_allclose(
-        g._relax(tight, start, **run),
-        g._relax(g.Dynamics(dim, n, 1.0, h0), start, **run),
+        g._relax(dyn, tight, tight_nbrs, start, **run),
+        g._relax(dyn, spec, nbrs, start, **run),
         atol=1e-9,
     )
 

@@ -1,25 +1,28 @@
-"""The memory guard (issue #10): the estimate of a jax-md neighbour rebuild against XLA's own
-figure, and a run that cannot fit refused in one line before any list is allocated."""
+"""The memory guard: its estimate of the cell search against XLA's own buffer assignment, and
+every path that allocates neighbour lists refused in one line when they cannot fit: set-up,
+growth after an overflow, restart, ensembles (all members at once) and the glass builder."""
 
-import os
+import json
 import re
 import types
 
+import h5py
 import jax
 import jax.numpy as jnp
-import numpy as np
 import pytest
 
-from jaxsph import memory
+from jaxsph import cell_search, memory
 from jaxsph.cli import main
 from jaxsph.config import Config, ConfigError
-from jaxsph.density import nominal_h
-from jaxsph.neighbours import NeighbourBuilder, NeighbourSpec, _jaxmd_fn, quiet_jaxmd
+from jaxsph.ensemble import setup_ensemble
+from jaxsph.neighbours import NeighbourBuilder
 from jaxsph.scenes.collision import two_slabs
-from jaxsph.simulation import Simulation, setup
-from jaxsph.sizing import _fit_neighbours, _sized_spec
+from jaxsph.scenes.glass import relax_glass
+from jaxsph.simulation import setup
 
 from ._systems import set_args
+
+TINY_GB = 1e-4  # 100 kB: below any list of a few hundred particles
 
 
 @pytest.fixture(scope="module")
@@ -29,106 +32,109 @@ def slabs():
     return pos, mass
 
 
-def _spec(r_list):
-    return NeighbourSpec(
-        box=1.0, r_list=r_list, skin=0.1 * r_list, margin=0.04, k_max=8, capacity_multiplier=1.15
-    )
+@pytest.fixture(scope="module")
+def started(slabs):
+    pos, mass = slabs
+    return setup(Config(dim=2, n_ngb=20), pos, mass, T=0.8)
 
 
-@pytest.mark.parametrize("r_list", [0.1, 0.3], ids=["cells", "all-pairs"])
-def test_estimate_matches_xla_buffer_assignment(slabs, r_list):
-    pos = jnp.asarray(slabs[0])
-    n = pos.shape[0]
-    spec = _spec(r_list)
-    fn = _jaxmd_fn(spec, n, 2)
-    with quiet_jaxmd():
-        big = fn.allocate(pos)
-        mem = jax.jit(fn.update).lower(pos, big).compile().memory_analysis()
-    xla = mem.temp_size_in_bytes + mem.output_size_in_bytes
-    est = memory.search_estimate(pos, spec, 2, pos.dtype)
-    # the candidate width M is jax-md's own rule, reproduced exactly (3^d C or N)
-    cells = big.cell_list_capacity
-    assert est.candidates == (9 * cells if cells else n)
-    assert (est.cell_side is None) == (cells is None)
-    # measured est / XLA = 1.03 (cells) and 1.06 (all pairs; the list width K is overestimated
-    # from the fullest cell): never below XLA's figure, at most 10 % above it
-    assert 1.0 <= est.bytes / xla <= 1.10
+@pytest.mark.parametrize("dtype", [jnp.float32, jnp.float64])
+def test_search_estimate_matches_xla_buffer_assignment(slabs, dtype):
+    # the search's own figure (search_bytes) against XLA's temp + output buffers of the
+    # compiled search on the CPU: a fit, so within the 25 % the guard promises
+    pos = jnp.asarray(slabs[0], dtype)
+    h = jnp.where(pos[:, 0] < 0.5, 0.02, 0.05).astype(dtype)  # unequal radii
+    grid = cell_search.plan_grid(pos, h, 1.0)
+    compiled = jax.jit(cell_search.search, static_argnames="grid").lower(pos, h, grid).compile()
+    stats = compiled.memory_analysis()
+    xla = stats.temp_size_in_bytes + stats.output_size_in_bytes
+    est = cell_search.search_bytes(grid, len(pos), 2, jnp.dtype(dtype).itemsize)
+    assert est == pytest.approx(xla, rel=0.25)
 
 
-def test_tiny_limit_refuses_before_any_allocation(slabs, monkeypatch):
+def test_set_up_is_refused_before_any_list_is_allocated(slabs, monkeypatch):
     pos, mass = slabs
     calls = []
     monkeypatch.setattr(NeighbourBuilder, "allocate", lambda *a: calls.append(a))
-    cfg = Config(dim=2, n_ngb=20, memory_limit_gb=1e-4)
     with pytest.raises(ConfigError) as err:
-        setup(cfg, pos, mass, T=0.8)
+        setup(Config(dim=2, n_ngb=20, memory_limit_gb=TINY_GB), pos, mass, T=0.8)
     msg = str(err.value)
-    assert "\n" not in msg
-    assert len(calls) == 0  # refused by the check before the h solve's first list
+    assert "\n" not in msg and len(calls) == 0
     assert f"N = {len(pos)} needs about " in msg
-    assert "0.0001 GB allowed by memory_limit_gb" in msg
-    # the quoted figure is the estimate for the list the solve needs at the vapour's h
-    n = len(pos)
-    h0 = nominal_h(mass * n, mass, cfg.n_ngb, 2)
-    first = _sized_spec(cfg, np.full(1, 1.4 * h0), 8)
-    h_big = memory.largest_h(pos, mass, 1.0, cfg.n_ngb, 2)
-    est = memory.search_estimate(pos, _sized_spec(cfg, np.array([h_big]), 8, first), 2, "f8")
-    quoted = float(re.search(r"needs about ([0-9.e+-]+) GB", msg).group(1))
-    assert quoted == pytest.approx(est.bytes / 1e9, rel=5e-3)  # printed to 3 digits
+    assert f"{TINY_GB:g} GB allowed by memory_limit_gb" in msg
 
 
 def test_cli_refuses_in_one_line_with_exit_code_2(tmp_path, capsys):
     args = set_args(
-        {"dim": 2, "n": 400, "n_ngb": 20, "t_end": 1e-3, "out_every": 1e-3}, memory_limit_gb=1e-4
+        {"dim": 2, "n": 400, "n_ngb": 20, "t_end": 1e-3, "out_every": 1e-3},
+        memory_limit_gb=TINY_GB,
     )
     assert main(["run", "collision", *args, "--out", str(tmp_path / "o"), "--quiet"]) == 2
     lines = capsys.readouterr().err.strip().splitlines()
     assert len(lines) == 1
-    n = int(re.search(r"N = (\d+) needs about [0-9.e+-]+ GB for the neighbour search", lines[0])[1])
+    n = int(re.search(r"N = (\d+) needs about [0-9.e+-]+ GB \(neighbour search", lines[0])[1])
     assert n == pytest.approx(400, rel=0.05)  # the scene's lattice layers round n
 
 
-def test_every_sizing_allocation_is_checked(slabs, monkeypatch):
-    """The h solve's allocations (and their regrowth) go through the check first."""
-    pos, _ = slabs
-    calls = []
-    monkeypatch.setattr(NeighbourBuilder, "allocate", lambda *a: calls.append(a))
-    cfg = Config(dim=2, n_ngb=20, memory_limit_gb=1e-4)
-    h = jnp.full(len(pos), 0.05)
-    with pytest.raises(ConfigError, match=rf"^N = {len(pos)} needs about "):
-        _fit_neighbours(cfg, jnp.asarray(pos), h, _spec(0.1))
-    assert len(calls) == 0
-
-
-def test_growth_allocation_is_checked(slabs):
+def test_growth_allocation_is_checked(started):
     """A new list during a run (``advance`` after an overflow) goes through the check too."""
-    pos, _ = slabs
-    cfg = Config(dim=2, n_ngb=20, memory_limit_gb=1e-4)
-    sim = Simulation(cfg, _spec(0.1), len(pos))
-    state = types.SimpleNamespace(pos=jnp.asarray(pos), h=jnp.full(len(pos), 0.05))
-    with pytest.raises(ConfigError, match=rf"^N = {len(pos)} needs about "):
-        sim.fresh_neighbours(state)
+    sim, carry = started
+    limited = type(sim)(sim.cfg.replace(memory_limit_gb=TINY_GB), sim.spec, sim.n)
+    state = types.SimpleNamespace(pos=carry.state.pos, h=carry.state.h)
+    with pytest.raises(ConfigError, match=rf"^N = {sim.n} needs about "):
+        limited.fresh_neighbours(state)
 
 
-def test_default_limit_is_the_available_memory(slabs):
-    est = memory.search_estimate(slabs[0], _spec(0.1), 2, "f8")
-    avail = memory.available_bytes()
-    total = os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
-    assert 0 < avail <= total
-    # this 53 MB search fits any machine that can run the test suite: not refused
-    assert est.bytes < 0.1 * avail
-    assert memory.check_search(est) is est
-    with pytest.raises(ConfigError, match=r"GB available: use fewer particles"):
-        memory.check_search(est._replace(bytes=2 * avail))
+def test_restart_is_checked(tmp_path, capsys):
+    # a run written on a larger machine, restarted where memory_limit_gb is tiny (the
+    # checkpoint's configuration edited as a smaller machine's settings would be)
+    out = tmp_path / "run"
+    args = set_args({"dim": 2, "n": 400, "n_ngb": 20, "t_end": 1e-3, "out_every": 1e-3})
+    assert main(["run", "collision", *args, "--out", str(out), "--quiet"]) == 0
+    with h5py.File(out / "checkpoint.hdf5", "r+") as f:
+        config = json.loads(f.attrs["config"])
+        config["parameters"]["memory_limit_gb"] = TINY_GB
+        f.attrs["config"] = json.dumps(config)
+    capsys.readouterr()
+    assert main(["run", "--restart", str(out), "--set", "t_end=2e-3", "--quiet"]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and "needs about" in lines[0]
 
 
-def test_largest_h_is_the_vapour_h(slabs):
-    """The pre-check's h: the vapour's fixed-kernel-mass h (rho 0.1), from host cells."""
+def test_ensemble_counts_every_member(slabs):
     pos, mass = slabs
-    h_vapour = nominal_h(0.1, mass, 20, 2)
-    # the lowest-density block holds >= n_ngb = 20 points: its density is ~ 1.5 sigma of
-    # 1/sqrt(20) = 22 % low among the ~ 10 vapour blocks, so h ~ rho^-1/2 is up to ~ 17 % high
-    assert memory.largest_h(pos, mass, 1.0, 20, 2) == pytest.approx(h_vapour, rel=0.2)
+    cfg = Config(dim=2, n_ngb=20)
+    one = memory.guard(cfg, setup(cfg, pos, mass, T=0.8)[0].spec, len(pos), itemsize=8)
+    limit = 2.5 * one.bytes / 1e9  # room for two members' lists, not for three
+    with pytest.raises(ConfigError, match=r"^3 members of N = \d+ needs about"):
+        setup_ensemble(cfg.replace(memory_limit_gb=limit), pos, mass, T=[0.7, 0.8, 0.9])
+
+
+def test_glass_builder_is_checked():
+    with pytest.raises(ConfigError, match=r"^N = 2000 needs about"):
+        relax_glass(2, 2000, 20, seed=0, memory_limit_gb=TINY_GB)
+
+
+def test_default_limit_is_the_available_memory(started):
+    sim, _ = started
+    est = memory.estimate(sim.spec, sim.n, 2, 8)
+    avail = memory.available_bytes()
+    with open("/proc/meminfo") as fh:
+        total = int(next(x for x in fh if x.startswith("MemTotal:")).split()[1]) * 1024
+    assert 0 < avail <= total
+    assert est.bytes < 0.1 * avail  # a 2000-particle run fits any machine that runs the tests
+    assert memory.check(est) is est
+    with pytest.raises(ConfigError, match=r"GB available: use fewer particles"):
+        memory.check(est._replace(bytes=2 * avail))
+
+
+def test_on_an_accelerator_the_limit_is_the_device_memory(monkeypatch):
+    free = 3 * 2**30
+    device = types.SimpleNamespace(
+        platform="gpu", memory_stats=lambda: {"bytes_limit": free + 2**30, "bytes_in_use": 2**30}
+    )
+    monkeypatch.setattr(jax, "devices", lambda *a: [device])
+    assert memory.available_bytes() == free
 
 
 def test_memory_limit_is_validated():

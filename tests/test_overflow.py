@@ -71,9 +71,9 @@ def test_memory_guard_refuses_the_regrowth_on_both_paths():
     tight = STATIC.replace(memory_limit_gb=1e-6)
     sim = jaxsph.Simulation(tight, sim.spec, sim.n)
     ens = jaxsph.Ensemble(tight, ens.spec, ens.n, 2)
-    with pytest.raises(jaxsph.ConfigError, match="N = 144 needs about .* neighbour search"):
+    with pytest.raises(jaxsph.ConfigError, match="N = 144 needs about .*neighbour search"):
         jaxsph.advance(sim, single, 0.01)
-    with pytest.raises(jaxsph.ConfigError, match="N = 144 needs about .* neighbour search"):
+    with pytest.raises(jaxsph.ConfigError, match="N = 144 needs about .*neighbour search"):
         jaxsph.advance_ensemble(ens, carry, jaxsph.ensemble_params(tight, 2), 0.01)
 
 

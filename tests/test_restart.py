@@ -131,7 +131,7 @@ def test_a_failed_h_solve_is_redone_with_larger_lists(monkeypatch):
     new_sim, new_carry = integrate.advance(sim, carry, 2e-3)
     assert specs[0] == sim.spec and specs[1] == new_sim.spec
     assert new_sim.spec.k_max == math.ceil(1.25 * sim.spec.k_max)
-    assert new_sim.spec.extra_capacity >= 16 and new_sim.spec.r_list == sim.spec.r_list
+    assert new_sim.spec.grid.cand_cap > sim.spec.grid.cand_cap  # and the search buffers
     # the same physics on a wider list: only the summation order of padded slots can differ
     np.testing.assert_allclose(new_carry.state.pos, plain.state.pos, rtol=0, atol=1e-12)
     np.testing.assert_allclose(new_carry.state.u, plain.state.u, rtol=1e-12)

@@ -1,7 +1,7 @@
-"""Two-level neighbour lists: the row-block list re-compacted from a standing jax-md list.
+"""Two-level neighbour lists: the row-block list re-compacted from a standing big list.
 
 Same physics as the one-level list (only the order of summation changes), re-compactions
-without jax-md rebuilds, and never a pair within max(h_i, h_j) missing from the list.
+between the cell searches, and never a pair within max(h_i, h_j) missing from the list.
 """
 
 import jax
@@ -66,7 +66,8 @@ def test_two_level_list_gives_the_one_level_physics(runs):
 def test_re_compactions_without_rebuilds_keep_every_real_pair(runs):
     sim, carries = runs[0.03]
     end = carries[-1].nbrs
-    assert int(end.n_rebuilds) == 0 and int(end.n_compactions) >= 3
+    # the big list's skin (0.1 h) less the compact one (0.03 h) lasts most of the 40 steps
+    assert int(end.n_rebuilds) <= 1 and int(end.n_compactions) >= 3
     assert not bool(end.overflow) and not bool(end.cutoff_short)
     for carry in carries:  # the start and after every chunk: exactly every pair is listed
         real, missing = _missing_pairs(carry, CFG.box)
@@ -84,17 +85,19 @@ def test_decision_between_keep_re_compact_and_rebuild(runs):
     def moved(d):  # particles 0 and 1 moved by d in x (a pair may close by 2 d)
         return pos.at[:2, 0].add(d) % CFG.box
 
-    room = (spec.r_list + spec.skin) - float(np.max(h)) * (1 + spec.margin) - spec.compact_skin
+    room = spec.skin - spec.compact_skin  # travel the big list allows (less 1e-5 R)
     assert room > spec.compact_skin
     cases = {
         0.4 * spec.compact_skin: (False, False),  # 2 d <= compact skin: keep
         0.6 * spec.compact_skin: (True, False),  # re-compact from the standing list
-        0.51 * room: (False, True),  # the jax-md list may miss a pair: rebuild
+        0.51 * room: (False, True),  # the big list may miss a pair: rebuild
     }
     for d, want in cases.items():
         assert tuple(bool(x) for x in due(nbrs, moved(d), h)) == want
     grown = h.at[3].multiply(1 + 0.6 * spec.margin)  # an h grew by more than margin/2
     assert tuple(bool(x) for x in due(nbrs, pos, grown)) == (True, False)
+    grown = h.at[3].multiply(1 + 1.01 * spec.margin)  # beyond what the big list was built for
+    assert tuple(bool(x) for x in due(nbrs, pos, grown)) == (False, True)
 
 
 def test_compact_skin_is_validated():

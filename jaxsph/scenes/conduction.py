@@ -53,7 +53,9 @@ def build(name: str, params: dict[str, Any]) -> SceneSetup:
     from jaxsph.scenes.glass import glass  # jax-md import deferred: `jaxsph scenes` stays fast
 
     cfg, p = split(params)
-    pos = glass(cfg.dim, p["n"], cfg.n_ngb, p["seed"], box=cfg.box)
+    pos = glass(
+        cfg.dim, p["n"], cfg.n_ngb, p["seed"], box=cfg.box, memory_limit_gb=cfg.memory_limit_gb
+    )
     T_init = step_temperature(pos[:, 0], cfg.box, p["T_left"], p["T_right"])
     u = cfg.k_B * T_init - cfg.a * p["rho0"]
     return SceneSetup(

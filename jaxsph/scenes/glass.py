@@ -2,8 +2,9 @@
 
 Uniform random positions are relaxed "with an artificial repulsive force until nearly
 equilibrated". All particles share one support radius ``h0`` from the fixed-kernel-mass condition
-at the mean density, ``volume_factor(dim) h0^dim n / box^dim = n_ngb`` (physics sheet §3). In units
-where the nominal density is 1 (``m = box^dim / n``) the acceleration is the SPH momentum equation
+at the mean density, ``volume_factor(dim) h0^dim n / box^dim = n_ngb`` (docs/equations.md §3).
+In units where the nominal density is 1 (``m = box^dim / n``) the acceleration is the SPH
+momentum equation
 
     a_i = -sum_j m (A_i + A_j) grad_i W(r_ij, h0),    A_i = p0 / rho_i^2 + (rho_i - mean(rho)),
 
@@ -16,11 +17,12 @@ i.e. m a_i = -dE/dr_i with ``E = m sum_i [-p0 / rho_i + (rho_i - mean(rho))^2 / 
   uniform while the adaptive-h noise stays ~2e-2.
 
 ``p0`` is annealed from 1 to a small floor ``p_min`` (halving every ``p_half`` steps). The
-dynamics are velocity damped and run in jit-compiled ``lax.scan`` chunks over a jax-md dense
-neighbour list; a chunk whose list overflowed is redone after reallocating with more room.
+dynamics are velocity damped and run in jit-compiled ``lax.scan`` chunks over the engine's
+cell-search neighbour list (sized and memory-guarded as a run's); a chunk whose list
+overflowed is redone after reallocating with more room.
 
 The fully relaxed glass is much quieter than the paper's (2D, N = 2000, n_ngb = 30: 1.7e-4
-against sigma_rho/rho ~ 1.1e-3, sheet §10), and spinodal growth starts from that noise.
+against sigma_rho/rho ~ 1.1e-3, docs/equations.md §10), and spinodal growth starts from that noise.
 ``noise_target`` stops the relaxation instead at the first step whose adaptive-h SPH noise
 (:func:`density_noise`, what the simulation sees) is at or below the target: the chunk in which
 the in-jit fixed-h0 noise first comes within 10% of it is replayed one step at a time (the
@@ -46,12 +48,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from jax import lax
-from jax_md import partition, space
+from jax_md import space
 from scipy.spatial import cKDTree
 
 from jaxsph import kernel
+from jaxsph.config import Config
 from jaxsph.io.atomic import atomic_path
-from jaxsph.neighbours import minimum_image
+from jaxsph.neighbours import NeighbourBuilder, NeighbourSpec, minimum_image
+from jaxsph.sizing import fit_neighbours, grown_spec
 
 #: Changes whenever the relaxation changes its output; part of the cache key.
 ALGORITHM_VERSION = "glass-v2"
@@ -89,15 +93,17 @@ def random_positions(dim: int, n: int, seed: int, box: float = 1.0) -> np.ndarra
     return _wrap(np.random.default_rng(seed).uniform(0.0, box, size=(n, dim)), box)
 
 
-def _pairs(pos, idx, box):
-    """Minimum-image components x_i - x_j ([n, K] each), distances and the valid-pair mask.
+def _pairs(pos, nbrs, box):
+    """Minimum-image components x_i - x_j ([n, K] each), distances, the valid-pair mask and
+    the neighbour indices of the one-block list ``nbrs`` (padding: the particle itself).
 
     Each coordinate is gathered on its own (much faster on CPU than gathering [n, K, dim]).
     """
-    mask = idx < pos.shape[0]
-    safe = jnp.where(mask, idx, 0)
-    comps = [minimum_image(x[:, None] - x[safe], box) for x in pos.T]
-    return comps, jnp.sqrt(sum(d * d for d in comps)), mask, safe
+    (block,) = nbrs.pairs.blocks
+    idx, mask = block.idx, block.mask
+    comps = [minimum_image(x[:, None] - x[idx], box) for x in pos.T]
+    r = jnp.sqrt(sum(d * d for d in comps))
+    return comps, jnp.where(mask, r, 0.0), mask, idx
 
 
 def _density(r, mask, mass, h, dim):
@@ -106,27 +112,26 @@ def _density(r, mask, mass, h, dim):
     return mass * (jnp.sum(wij, axis=1) + kernel.w_self(jnp.reshape(h, -1), dim))
 
 
-def _acceleration(pos, idx, box, mass, h0, dim, p0):
+def _acceleration(pos, nbrs, box, mass, h0, dim, p0):
     """Relaxation acceleration a_i (module docstring) and the fixed-h0 density rho_i."""
-    comps, r, mask, safe = _pairs(pos, idx, box)
+    comps, r, mask, safe = _pairs(pos, nbrs, box)
     rho = _density(r, mask, mass, h0, dim)
     a = p0 / rho**2 + (rho - jnp.mean(rho))
     coef = jnp.where(mask, mass * (a[:, None] + a[safe]) * kernel.f_grad(r, h0, dim), 0.0)
     return jnp.stack([-jnp.sum(coef * d, axis=1) for d in comps], axis=1), rho
 
 
-def _neighbor_fn(box, cutoff, skin, dim, capacity):
-    """jax-md dense periodic neighbour list (cutoff + skin); 1D has no cell list, so O(n^2)."""
-    displacement_fn, _ = space.periodic(box)
-    return partition.neighbor_list(
-        displacement_fn,
-        box,
-        cutoff,
-        dr_threshold=skin,
-        capacity_multiplier=capacity,
-        format=partition.Dense,
-        disable_cell_list=dim == 1,
-    )
+def _neighbour_config(dim: int, memory_limit_gb: float | None) -> Config:
+    """The list settings of the relaxation: one padded block (the density is uniform)."""
+    return Config(dim=dim, neighbour_blocks=1, memory_limit_gb=memory_limit_gb)
+
+
+def _neighbour_spec(dyn, pos, memory_limit_gb=None) -> tuple[NeighbourSpec, object]:
+    """The engine's one-level cell-search list of radius h0 + skin at ``pos``, sized (and
+    checked by the memory guard) like a run's: (spec, neighbours)."""
+    cfg = _neighbour_config(dyn.dim, memory_limit_gb)
+    spec = NeighbourSpec(box=dyn.box, skin=dyn.skin * dyn.h0, margin=0.0, k_max=8)
+    return fit_neighbours(cfg, pos, jnp.full(pos.shape[0], dyn.h0, pos.dtype), spec)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -145,12 +150,12 @@ class Dynamics:
     skin: float = 0.25
     max_dx: float = 0.0125
     chunk: int = 50
-    capacity: float = 1.25
 
 
 @functools.lru_cache(maxsize=8)
-def _compiled(dyn: Dynamics):
-    """``(neighbor_fn, chunk_fn)`` for ``dyn``; memoised so repeated relaxations skip compiling.
+def _compiled(dyn: Dynamics, spec: NeighbourSpec):
+    """``chunk_fn`` for ``dyn`` and list ``spec``; memoised so repeated relaxations skip
+    compiling.
 
     ``chunk_fn(state, nbrs, p0[chunk]) -> (state, nbrs, noise)`` runs ``dyn.chunk`` damped steps:
     v <- damping v + dt a; x <- x + dt v, each displacement capped at ``max_dx``. ``noise`` is
@@ -159,12 +164,12 @@ def _compiled(dyn: Dynamics):
     h0, box, dim = dyn.h0, dyn.box, dyn.dim
     mass, dt, max_dx = box**dim / dyn.n, dyn.dt * h0, dyn.max_dx * h0
     _, shift_fn = space.periodic(box)
-    neighbor_fn = _neighbor_fn(box, h0, dyn.skin * h0, dim, dyn.capacity)
+    builder = NeighbourBuilder(spec, dyn.n, dim)
 
     def step(carry, p0):
         state, nbrs = carry
-        nbrs = neighbor_fn.update(state.pos, nbrs)
-        acc, rho = _acceleration(state.pos, nbrs.idx, box, mass, h0, dim, p0)
+        nbrs = builder.update(nbrs, state.pos, jnp.full(dyn.n, h0, state.pos.dtype))
+        acc, rho = _acceleration(state.pos, nbrs, box, mass, h0, dim, p0)
         vel = dyn.damping * state.vel + dt * acc
         norm = dt * jnp.sqrt(jnp.sum(vel * vel, axis=1, keepdims=True))
         vel = vel * jnp.minimum(1.0, max_dx / jnp.maximum(norm, 1e-300))
@@ -173,12 +178,12 @@ def _compiled(dyn: Dynamics):
     @jax.jit
     def chunk_fn(state, nbrs, p0):
         (state, nbrs), _ = lax.scan(step, (state, nbrs), p0)
-        nbrs = neighbor_fn.update(state.pos, nbrs)
-        _, r, mask, _ = _pairs(state.pos, nbrs.idx, box)
+        nbrs = builder.update(nbrs, state.pos, jnp.full(dyn.n, h0, state.pos.dtype))
+        _, r, mask, _ = _pairs(state.pos, nbrs, box)
         rho = _density(r, mask, mass, h0, dim)
         return state, nbrs, jnp.std(rho) / jnp.mean(rho)
 
-    return neighbor_fn, chunk_fn
+    return chunk_fn
 
 
 def _pressure_schedule(start: int, n_steps: int, p_min: float, p_half: float) -> np.ndarray:
@@ -204,6 +209,7 @@ def relax_glass(
     patience: int = 2,
     log=None,
     noise_target: float | None = None,
+    memory_limit_gb: float | None = None,
 ) -> np.ndarray:
     """Relax uniform random positions into a glass in a periodic box (dim = 1, 2 or 3).
 
@@ -227,6 +233,8 @@ def relax_glass(
     - `noise_target`: if given (> 0), stop at the first step whose adaptive-h noise
       sigma_rho/rho (:func:`density_noise`) is <= this (module docstring); a target below what
       the full relaxation reaches gives the fully relaxed glass.
+    - `memory_limit_gb`: the memory guard's limit for the relaxation's neighbour lists
+      (None: the available memory; ``Config.memory_limit_gb``).
 
     **Returns:** float64 positions [n, dim] in [0, box)^dim: the lowest-noise state seen, or
     with ``noise_target`` the first state at or below the target.
@@ -246,11 +254,25 @@ def relax_glass(
             def measure(p):
                 return density_noise(np.asarray(p), box, n_ngb, dim)
 
-        return _relax(dyn, pos, steps, p_min, p_half, tol, patience, log, noise_target, measure)
+        spec, nbrs = _neighbour_spec(dyn, pos, memory_limit_gb)
+        args = (steps, p_min, p_half, tol, patience, log, noise_target, measure)
+        return _relax(dyn, spec, nbrs, pos, *args, memory_limit_gb=memory_limit_gb)
 
 
 def _relax(
-    dyn: Dynamics, pos, steps, p_min, p_half, tol, patience, log, noise_target=None, measure=None
+    dyn: Dynamics,
+    spec,
+    nbrs,
+    pos,
+    steps,
+    p_min,
+    p_half,
+    tol,
+    patience,
+    log,
+    noise_target=None,
+    measure=None,
+    memory_limit_gb=None,
 ):
     """Run chunks from ``pos`` until the stopping rule of ``relax_glass`` (x64 enabled).
 
@@ -259,10 +281,8 @@ def _relax(
     host-side adaptive-h noise) is at or below the target is cut short by
     :func:`_partial_step`.
     """
-    neighbor_fn, chunk_fn = _compiled(dyn)
+    chunk_fn = _compiled(dyn, spec)
     state = RelaxState(pos, jnp.zeros_like(pos))
-    extra = 0
-    nbrs = neighbor_fn.allocate(state.pos)
     best_pos, best, stale, done = np.asarray(pos), np.inf, 0, 0
     near = -np.inf if noise_target is None else NEAR_TARGET * noise_target
     stepwise = 0  # steps replayed one at a time since the target came near
@@ -270,9 +290,12 @@ def _relax(
         length = 1 if stepwise else dyn.chunk
         p0 = _pressure_schedule(done, length, p_min, p_half)
         new_state, new_nbrs, noise = chunk_fn(state, nbrs, jnp.asarray(p0))
-        if new_nbrs.did_buffer_overflow:  # redo the chunk with a larger list
-            extra += max(8, nbrs.idx.shape[1])  # each new shape recompiles: grow fast
-            nbrs = neighbor_fn.allocate(state.pos, extra_capacity=extra)
+        if bool(new_nbrs.overflow):  # redo the chunk with larger lists (memory guarded)
+            cfg = _neighbour_config(dyn.dim, memory_limit_gb)
+            spec, nbrs = fit_neighbours(
+                cfg, state.pos, nbrs.h_ref, grown_spec(cfg, spec, new_nbrs, state)
+            )
+            chunk_fn = _compiled(dyn, spec)
             continue
         noise = float(noise)
         if noise <= near and not stepwise:
@@ -371,9 +394,10 @@ def density_noise(
     """Relative density noise sigma_rho / mean(rho) of the SPH summation density.
 
     With ``adaptive`` (default, as in the simulation) every h_i solves the fixed-kernel-mass
-    condition volume_factor h_i^dim rho_i = n_ngb m (sheet §3); otherwise all h = h0. Equal
-    masses, no Dehnen-Aly correction (it only rescales the density at fixed h). Pairs come from
-    scipy's periodic cKDTree: this is a host-side diagnostic, not part of the jitted relaxation.
+    condition volume_factor h_i^dim rho_i = n_ngb m (docs/equations.md §3); otherwise all
+    h = h0. Equal masses, no Dehnen-Aly correction (it only rescales the density at fixed
+    h). Pairs come from scipy's periodic cKDTree: this is a host-side diagnostic, not part of
+    the jitted relaxation.
     """
     pos = _wrap(np.asarray(pos, dtype=np.float64), box)
     with jax.enable_x64(True):
@@ -461,13 +485,15 @@ def glass(
     box: float = 1.0,
     cache_dir=None,
     noise_target: float | None = None,
+    memory_limit_gb: float | None = None,
 ) -> np.ndarray:
     """A relaxed glass (``relax_glass`` defaults) from the on-disk cache, built if missing.
 
     ``noise_target`` (> 0) stops the relaxation at that adaptive-h sigma_rho/rho (module
     docstring); ``None`` or 0 relaxes fully. The cache is ``cache_dir``, else
     ``$JAXSPH_CACHE_DIR``, else ``~/.cache/jaxsph``. A corrupt, truncated or mismatched entry
-    is reported with ``warnings.warn``, rebuilt and overwritten.
+    is reported with ``warnings.warn``, rebuilt and overwritten. ``memory_limit_gb``: the
+    memory guard's limit for building it (``relax_glass``).
     """
     noise_target = noise_target or None  # 0 means fully relaxed
     key = cache_key(dim, n, n_ngb, seed, box, noise_target)
@@ -477,6 +503,8 @@ def glass(
             return _read_entry(path, key)
         except ValueError as err:
             warnings.warn(f"glass cache entry {path} is invalid ({err}); rebuilding", stacklevel=2)
-    pos = relax_glass(dim, n, n_ngb, seed, box, noise_target=noise_target)
+    pos = relax_glass(
+        dim, n, n_ngb, seed, box, noise_target=noise_target, memory_limit_gb=memory_limit_gb
+    )
     _write_entry(path, pos, key, density_noise(pos, box, n_ngb, dim))
     return pos

@@ -75,7 +75,15 @@ def build(name: str, params: dict[str, Any]) -> SceneSetup:
         raise ConfigError(
             f"invalid glass_noise = {noise!r}: allowed in [0, 0.1) (0: fully relaxed)"
         )
-    pos = glass(cfg.dim, p["n"], cfg.n_ngb, p["seed"], box=cfg.box, noise_target=noise or None)
+    pos = glass(
+        cfg.dim,
+        p["n"],
+        cfg.n_ngb,
+        p["seed"],
+        box=cfg.box,
+        noise_target=noise or None,
+        memory_limit_gb=cfg.memory_limit_gb,
+    )
     return SceneSetup(
         name=name,
         config=cfg,

@@ -1,0 +1,118 @@
+"""Peak memory per particle against N in a demixed liquid-vapour state, and the guard's estimate.
+
+Each case runs in its own process (peak resident memory is per process): a liquid slab in its
+vapour (the ``slab`` scene, float32), set up and advanced ``--steps`` steps. Printed per case:
+the resident memory after start-up (JAX and jaxsph imported, one tiny function compiled), the
+peak, the peak above the start-up per particle, the memory guard's estimate and its ratio to
+the measured peak above start-up, the set-up time, the time per step, and the cost of one cell
+search (a rebuild of both lists) in steps.
+
+    python benchmarks/memory_scaling.py --dim 2 --n-ngb 30 --n 10000 100000 1000000
+    python benchmarks/memory_scaling.py --dim 3 --n-ngb 64 --n 10000 100000 1000000
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import time
+
+CASE = r"""
+import json, resource, sys, time
+import jax, jax.numpy as jnp
+import jaxsph
+from jaxsph import memory
+
+def rss():
+    with open("/proc/self/status") as fh:
+        for line in fh:
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) * 1024
+
+args = json.loads(sys.argv[1])
+jax.jit(lambda x: x + 1)(jnp.ones(3)).block_until_ready()
+base = rss()
+t0 = time.perf_counter()
+sim, carry = jaxsph.setup_scene(args["scene"], **args["keys"])
+jax.block_until_ready(carry)
+t_setup = time.perf_counter() - t0
+n = sim.n
+steps = args["steps"]
+t_end = float(carry.state.time) + steps * sim.cfg.dt_max
+chunk = sim.chunk_fn(steps)
+params = sim.cfg.params(carry.state.pos.dtype)
+target = jnp.asarray(jnp.inf, carry.state.time.dtype)
+out = chunk(carry, params, target)  # compile and run once
+jax.block_until_ready(out)
+t0 = time.perf_counter()
+out = chunk(carry, params, target)
+jax.block_until_ready(out)
+t_step = (time.perf_counter() - t0) / steps
+rebuild = jax.jit(sim.builder.rebuild)
+s = out.state
+jax.block_until_ready(rebuild(out.nbrs, s.pos, s.h))
+t0 = time.perf_counter()
+for _ in range(3):
+    jax.block_until_ready(rebuild(out.nbrs, s.pos, s.h))
+t_rebuild = (time.perf_counter() - t0) / 3
+peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+est = memory.estimate(sim.spec, n, sim.cfg.dim, carry.state.pos.dtype.itemsize)
+print(json.dumps({
+    "n": n, "base": base, "peak": peak, "estimate": est.bytes, "t_setup": t_setup,
+    "t_step": t_step, "t_rebuild": t_rebuild, "code": int(out.status.code),
+    "overflow": bool(out.nbrs.overflow), "rebuilds": int(out.nbrs.n_rebuilds),
+    "compactions": int(out.nbrs.n_compactions), "slots": sim.spec.slots(n),
+}))
+"""
+
+
+def run_case(scene: str, keys: dict, steps: int) -> dict:
+    arg = json.dumps({"scene": scene, "keys": keys, "steps": steps})
+    t0 = time.perf_counter()
+    proc = subprocess.run(
+        [sys.executable, "-c", CASE, arg], capture_output=True, text=True, check=False
+    )
+    if proc.returncode != 0:
+        return {"error": proc.stderr.strip().splitlines()[-1:], "wall": time.perf_counter() - t0}
+    out = json.loads(proc.stdout.strip().splitlines()[-1])
+    out["wall"] = time.perf_counter() - t0
+    return out
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--dim", type=int, default=2)
+    ap.add_argument("--n-ngb", type=float, default=30)
+    ap.add_argument("--n", type=int, nargs="+", default=[10_000, 100_000])
+    ap.add_argument("--steps", type=int, default=20)
+    ap.add_argument("--scene", default="slab")
+    ap.add_argument("--set", action="append", default=[], help="extra scene key=value")
+    args = ap.parse_args(argv)
+    print(
+        "| dim | N_ngb | N | start-up GB | peak GB | (peak - start-up) / N | estimate / measured "
+        "| set-up s | s / step | rebuild / step |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for n in args.n:
+        keys = {"dim": args.dim, "n": n, "n_ngb": args.n_ngb, "dtype": "float32"}
+        for kv in args.set:
+            k, v = kv.split("=", 1)
+            keys[k] = json.loads(v) if v[:1].isdigit() or v in ("true", "false") else v
+        r = run_case(args.scene, keys, args.steps)
+        if "error" in r:
+            print(f"| {args.dim} | {args.n_ngb:g} | {n} | failed: {r['error']} |")
+            continue
+        above = r["peak"] - r["base"]
+        print(
+            f"| {args.dim} | {args.n_ngb:g} | {r['n']} | {r['base'] / 1e9:.2f} | "
+            f"{r['peak'] / 1e9:.2f} | {above / r['n']:.0f} B | {r['estimate'] / above:.2f} | "
+            f"{r['t_setup']:.1f} | {r['t_step']:.3g} | {r['t_rebuild'] / r['t_step']:.1f} |",
+            flush=True,
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
