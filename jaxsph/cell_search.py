@@ -41,7 +41,7 @@ import jax.numpy as jnp
 import numpy as np
 
 #: Target number of candidates per chunk: bounds the largest temporary (~60 bytes each).
-CHUNK_CANDIDATES = 1 << 21
+CHUNK_CANDIDATES = 1 << 20
 #: Cell side over the upper-quartile search radius.
 CELL_FRACTION = 0.5
 
@@ -234,9 +234,10 @@ def plan_grid(pos, radius, box: float, multiplier: float = 1.15, grid: Grid | No
     """A :class:`Grid` whose capacities hold the search of ``radius`` at ``pos`` (host side).
 
     Cells are half the upper-quartile radius wide (most particles scan 5^d cells, covering
-    their ball 2 (2D) to 4 (3D) times over); the stencil covers 1.2 times the largest radius;
-    each capacity is ``multiplier`` times the largest chunk's count (measured), rounded up to
-    one of 4 sizes per octave so that re-planned grids reuse compiled functions.
+    their ball 2 (2D) to 4 (3D) times over); chunks hold about :data:`CHUNK_CANDIDATES`
+    candidates; each capacity is ``multiplier`` times the largest chunk's count (measured),
+    rounded up to one of 4 sizes per octave so that re-planned grids reuse compiled
+    functions.
     ``grid``: a previous grid whose cells and capacities are kept where larger.
     """
     pos, radius = jnp.asarray(pos), jnp.asarray(radius)
@@ -258,6 +259,12 @@ def plan_grid(pos, radius, box: float, multiplier: float = 1.15, grid: Grid | No
     top = np.asarray(chunk_counts(pos, radius, grid)).max(axis=0)
     grid = dataclasses.replace(grid, col_cap=cap(top[3], grid.col_cap))
     top = np.asarray(chunk_counts(pos, radius, grid)).max(axis=0)
+    if top[0] > 1.5 * CHUNK_CANDIDATES and grid.chunk > 64:  # chunks too large: cut, recount
+        chunk = max(64, int(grid.chunk * CHUNK_CANDIDATES / top[0]))
+        grid = dataclasses.replace(grid, chunk=chunk, col_cap=1, cand_cap=1)
+        top = np.asarray(chunk_counts(pos, radius, grid)).max(axis=0)
+        grid = dataclasses.replace(grid, col_cap=cap(top[3], 1))
+        top = np.asarray(chunk_counts(pos, radius, grid)).max(axis=0)
     grid = dataclasses.replace(grid, cand_cap=cap(top[0], grid.cand_cap))
     top = np.asarray(chunk_counts(pos, radius, grid)).max(axis=0)
     return dataclasses.replace(
