@@ -191,10 +191,8 @@ def _chunk(rows, pos, radius, order, cell_start, coords, w, grid: Grid, emit: bo
     return (*own, *back, counts)
 
 
-@functools.partial(jax.jit, static_argnames=("grid",))
-def chunk_counts(pos, radius, grid: Grid):
-    """Per-chunk [candidates, pairs, reverse pairs, stencil half-width] ([n_chunks, 4]),
-    for sizing: nothing but counts is kept."""
+def _over_chunks(pos, radius, grid: Grid, emit: bool):
+    """:func:`_chunk` over every chunk of rows (``lax.map``), outputs stacked per chunk."""
     order, cell_start, coords, w, rows = _prepare(pos, radius, grid)
     fn = functools.partial(
         _chunk,
@@ -205,27 +203,22 @@ def chunk_counts(pos, radius, grid: Grid):
         coords=coords,
         w=w,
         grid=grid,
-        emit=False,
+        emit=emit,
     )
     return jax.lax.map(fn, rows)
+
+
+@functools.partial(jax.jit, static_argnames=("grid",))
+def chunk_counts(pos, radius, grid: Grid):
+    """Per-chunk [candidates, pairs, reverse pairs, cell columns] ([n_chunks, 4]), for
+    sizing: nothing but counts is kept."""
+    return _over_chunks(pos, radius, grid, emit=False)
 
 
 def search(pos, radius, grid: Grid) -> SearchResult:
     """Every pair with r_ij < radius_i, and the reverse pairs that make the set symmetric
     (r_ij < max(radius_i, radius_j)); jit-safe (``grid`` static)."""
-    order, cell_start, coords, w, rows = _prepare(pos, radius, grid)
-    fn = functools.partial(
-        _chunk,
-        pos=pos,
-        radius=radius,
-        order=order,
-        cell_start=cell_start,
-        coords=coords,
-        w=w,
-        grid=grid,
-        emit=True,
-    )
-    own_i, own_j, rev_i, rev_j, counts = jax.lax.map(fn, rows)
+    own_i, own_j, rev_i, rev_j, counts = _over_chunks(pos, radius, grid, emit=True)
     rev_i, rev_j = jax.lax.sort((rev_i.reshape(-1), rev_j.reshape(-1)), num_keys=1)
     return SearchResult(own_i.reshape(-1), own_j.reshape(-1), rev_i, rev_j, jnp.max(counts, axis=0))
 
