@@ -157,6 +157,7 @@ def test_scenes_build_and_resolve():
         assert setup.parameters["n"] == len(setup.pos)
 
 
+@pytest.mark.slow  # two droplet runs to t > 0.4 (minutes); notebook 07 runs a droplet in CI
 def test_small_droplets_laplace_pressure_is_positive_and_falls_with_radius():
     """Two 2D droplets at the same resolution (same particle mass), cohesion_range 1.5,
     T0 = 0.8: after the start's ringing (t > 0.4) the time-averaged bulk ΔP = P_in - P_out is
