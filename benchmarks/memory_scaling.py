@@ -40,16 +40,15 @@ jax.block_until_ready(carry)
 t_setup = time.perf_counter() - t0
 n = sim.n
 steps = args["steps"]
-t_end = float(carry.state.time) + steps * sim.cfg.dt_max
-chunk = sim.chunk_fn(steps)
-params = sim.cfg.params(carry.state.pos.dtype)
-target = jnp.asarray(jnp.inf, carry.state.time.dtype)
-out = chunk(carry, params, target)  # compile and run once
+dt = sim.cfg.dt_max
+# the host loop (redoes a chunk whose lists overflowed); the second advance is timed
+sim, out = jaxsph.advance(sim, carry, float(carry.state.time) + steps * dt, steps_per_chunk=steps)
 jax.block_until_ready(out)
+step0 = int(out.state.step)
 t0 = time.perf_counter()
-out = chunk(carry, params, target)
+sim, out = jaxsph.advance(sim, out, float(out.state.time) + steps * dt, steps_per_chunk=steps)
 jax.block_until_ready(out)
-t_step = (time.perf_counter() - t0) / steps
+t_step = (time.perf_counter() - t0) / max(1, int(out.state.step) - step0)
 rebuild = jax.jit(sim.builder.rebuild)
 s = out.state
 jax.block_until_ready(rebuild(out.nbrs, s.pos, s.h))

@@ -10,11 +10,11 @@ A run's memory above the start-up is dominated by its neighbour machinery, sized
   over them (about ``PASS_BYTES`` floats per slot);
 - the state and its copies through a step (``STATE_FLOATS`` floats per particle).
 
-The constants are fits to the measured peak resident memory above the start-up of runs in
-float32 and float64, 2D and 3D (see docs/performance.md, "Memory per particle"); the
-estimate is checked against measurements in the slow tests. :func:`guard` is called before
-every fresh allocation: set-up, growth after an overflow, restart, ensembles (``members``
-at once) and the glass builder.
+The parts are counted from the static sizes; their sum times ``PEAK_FACTOR`` plus
+``FIXED_BYTES`` is a fit to the measured peak resident memory above start-up (see
+docs/performance.md, "Memory per particle", for the measurements and the ratios).
+:func:`guard` is called before every fresh allocation: set-up, growth after an overflow,
+restart, ensembles (``members`` at once) and the glass builder.
 """
 
 from __future__ import annotations
@@ -32,6 +32,11 @@ from .config import ConfigError
 PASS_BYTES_PER_FLOAT = 6
 #: Floats per particle of the state and its copies within a step.
 STATE_FLOATS = 160
+#: Measured peak above start-up over the buffers counted (set-up's h solve and fits, the
+#: compaction's temporaries, copies XLA makes), and the fixed part (compiling the step): a
+#: fit to 2D slabs of 1e4, 1e5 and 1e6 particles (N_ngb 30, float32; docs/performance.md).
+PEAK_FACTOR = 2.3
+FIXED_BYTES = 500_000_000
 
 _GB = 1e9
 
@@ -65,10 +70,9 @@ def estimate(spec, n: int, dim: int, itemsize: int, members: int = 1) -> Estimat
         lists += -(-n // grid.chunk) * (grid.pair_cap + grid.extra_cap) * 8
     passes = slots * PASS_BYTES_PER_FLOAT * itemsize
     state = n * STATE_FLOATS * itemsize
-    per_member = search + lists + passes + state
-    # members share one compiled search, run one at a time inside the batch's vmap only for
-    # the lists; every member holds its own lists and state
-    total = members * per_member
+    # every member holds its own lists and state, and a rebuild under the ensemble's vmap
+    # searches for all members at once; the compilation is shared
+    total = FIXED_BYTES + PEAK_FACTOR * members * (search + lists + passes + state)
     return Estimate(int(total), n, members, search, lists, passes, state, itemsize)
 
 
