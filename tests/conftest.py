@@ -18,10 +18,11 @@ def rng():
 
 @pytest.fixture(scope="session", autouse=True)
 def _caches(request):
-    """Glasses and compiled XLA programs are cached across test sessions in pytest's cache."""
-    if jax.config.jax_compilation_cache_dir is None:
-        jax.config.update("jax_compilation_cache_dir", str(request.config.cache.mkdir("xla")))
-        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+    """Glasses are cached across test sessions in pytest's cache. JAX's persistent
+    compilation cache is off: on a fresh cache, writing one ensemble chunk's executable
+    segfaulted inside jaxlib after the earlier tests of a full run (the same test alone
+    passes), twice in a row; compiled programs stay cached in memory within the session."""
+    jax.config.update("jax_enable_compilation_cache", False)
     old = os.environ.get("JAXSPH_CACHE_DIR")
     os.environ["JAXSPH_CACHE_DIR"] = str(request.config.cache.mkdir("jaxsph-glass"))
     yield
