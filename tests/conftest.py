@@ -16,6 +16,15 @@ def rng():
     return np.random.default_rng(12345)
 
 
+@pytest.fixture(scope="module", autouse=True)
+def _fresh_compilations():
+    """Compiled programs are dropped after every test module (``jax.clear_caches``): each
+    executable keeps memory mappings alive, and a full run that kept thousands of them
+    segfaulted inside XLA's compiler after about 150 tests, reproducibly."""
+    yield
+    jax.clear_caches()
+
+
 @pytest.fixture(scope="session", autouse=True)
 def _caches(request):
     """Glasses are cached across test sessions in pytest's cache. JAX's persistent
