@@ -28,9 +28,10 @@ def _fresh_compilations():
 @pytest.fixture(scope="session", autouse=True)
 def _caches(request):
     """Glasses are cached across test sessions in pytest's cache. JAX's persistent
-    compilation cache is off: on a fresh cache, writing one ensemble chunk's executable
-    segfaulted inside jaxlib after the earlier tests of a full run (the same test alone
-    passes), twice in a row; compiled programs stay cached in memory within the session."""
+    compilation cache is off: full runs that kept every executable segfaulted inside jaxlib
+    (compiling or writing the cache) once the process neared the kernel's limit of memory
+    mappings (see ``_fresh_compilations``); compiled programs stay cached in memory within a
+    test module."""
     jax.config.update("jax_enable_compilation_cache", False)
     old = os.environ.get("JAXSPH_CACHE_DIR")
     os.environ["JAXSPH_CACHE_DIR"] = str(request.config.cache.mkdir("jaxsph-glass"))
