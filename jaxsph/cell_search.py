@@ -169,21 +169,32 @@ def _prepare(pos, radius, grid: Grid):
     return order, cell_start, coords, w, rows.reshape(n_chunks, grid.chunk)
 
 
-def _chunk(rows, pos, radius, order, cell_start, coords, w, grid: Grid, emit: bool):
-    """One chunk's search: its pairs, reverse pairs and counts (see the module docstring)."""
+def chunk_candidates(rows, pos, radius, order, cell_start, coords, w, grid: Grid):
+    """One chunk's candidate pairs, flat ([cand_cap] each): the local row in the chunk,
+    (i, j), r^2, the own-search hits (r < R_i), those j's own search misses (r >= R_j), and
+    the chunk's counts [candidates, hits, misses, cell columns]."""
     n, dim = pos.shape
     real = rows < n
     safe = jnp.where(real, rows, 0)
     rng_row, start, count, columns = _ranges(coords[safe], w[safe], real, cell_start, grid, dim)
     which, k, total = _expand(count, grid.cand_cap)
     u = jnp.arange(grid.cand_cap, dtype=jnp.int32)
+    local = rng_row[which]
     j = order[jnp.clip(start[which] + k, 0, n - 1)]
-    i = safe[rng_row[which]]
+    i = safe[local]
     r2 = sum(minimum_image(pos[i, a] - pos[j, a], grid.box) ** 2 for a in range(dim))
-    ri, rj = radius[i], radius[j]
-    keep = (u < total) & (j != i) & (r2 < ri * ri)
-    rev = keep & ~(r2 < rj * rj)
-    counts = jnp.stack([total, jnp.sum(keep), jnp.sum(rev), columns]).astype(jnp.int32)
+    own = (u < total) & (j != i) & (r2 < radius[i] * radius[i])
+    rev = own & ~(r2 < radius[j] * radius[j])
+    counts = jnp.stack([total, jnp.sum(own), jnp.sum(rev), columns]).astype(jnp.int32)
+    return local, i, j, r2, own, rev, counts
+
+
+def _chunk(rows, pos, radius, order, cell_start, coords, w, grid: Grid, emit: bool):
+    """One chunk's search: its pairs, reverse pairs and counts (see the module docstring)."""
+    n = pos.shape[0]
+    _, i, j, _, keep, rev, counts = chunk_candidates(
+        rows, pos, radius, order, cell_start, coords, w, grid
+    )
     if not emit:
         return counts
     own = _pack_left(keep, (i, j), grid.pair_cap, n)

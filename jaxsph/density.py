@@ -169,10 +169,12 @@ def _evaluate(h, pos, mass, n_ngb, pairs: PairList, box, cfg):
     """(rho, exact d rho/dh for Newton, d rho/dh for f: exact unless Gadget-4's is asked),
     summed block by block over ``pairs`` at smoothing lengths ``h``."""
     dim = pos.shape[1]
-    r2s = [pair_separations(pos, b.idx, box, b.rows)[1] for b in pairs.blocks]
-    rho, drho = map_blocks(
-        lambda b, r2: summation(r2, b.mask, mass, b.idx, h, dim, b.rows), pairs, r2s
-    )
+
+    def block(b):  # separations per piece of rows: no per-pair array of the whole block
+        r2 = pair_separations(pos, b.idx, box, b.rows)[1]
+        return summation(r2, b.mask, mass, b.idx, h, dim, b.rows)
+
+    rho, drho = map_blocks(block, pairs)
     rho, exact, raw = _corrected(rho, drho, mass, h, dim, n_ngb, cfg.use_bias_correction)
     return rho, exact, (exact if cfg.bias_dh_consistent else raw)
 

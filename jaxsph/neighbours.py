@@ -72,6 +72,7 @@ import numpy as np
 
 from .batching import member_cond
 from .block_plan import MIN_BLOCK_GAIN, block_width, blocks_from_edges, plan_blocks
+from .cell_fill import fill_lists, fill_overflow
 from .cell_search import Grid, SearchResult, minimum_image, search
 
 
@@ -135,6 +136,15 @@ class NeighbourSpec:
     def radius(self, h):
         """The search radius R_i of smoothing lengths ``h`` (module docstring)."""
         return self.search_scale * h + self.skin
+
+    def keep_radii(self, h) -> tuple:
+        """A one-level fill's keep radius of each list after the first (whose keep radius is
+        :meth:`radius`): the short list's (1 + margin) h + skin of a :attr:`split` spec."""
+        return ((1.0 + self.margin) * h + self.pair_skin,) if self.split else ()
+
+    def layouts(self, n: int) -> tuple:
+        """The row-block layout of every list (the long one, then the short one if split)."""
+        return (self.layout(n), self.short_layout(n)) if self.split else (self.layout(n),)
 
     #: The fields :meth:`grown` may change.
     GROWABLE = ("k_max", "margin", "blocks", "short_k_max", "short_blocks", "grid")
@@ -281,23 +291,31 @@ def map_blocks(fn, pairs: PairList, *per_block):
 
 
 def _in_pieces(fn, block: Block, extra):
+    """``fn`` on :data:`ROW_CHUNK` rows at a time, read in place (``dynamic_slice``): the
+    last piece ends at the block's last row and overlaps the one before it, whose rows it
+    recomputes identically; no padded copy of the block is made."""
     n_b = block.idx.shape[0]
     if n_b <= ROW_CHUNK:
         return fn(block, *extra)
     pieces = -(-n_b // ROW_CHUNK)
-    pad = pieces * ROW_CHUNK - n_b
     rows = jnp.arange(n_b, dtype=block.idx.dtype) if block.rows is None else block.rows
+    arrays = (rows, block.idx, block.mask, *extra)
 
-    def cut(x):  # [n_b, ...] -> [pieces, ROW_CHUNK, ...]; padding rows are masked-out row 0
-        x = jnp.concatenate([x, jnp.zeros((pad, *x.shape[1:]), x.dtype)])
-        return x.reshape(pieces, ROW_CHUNK, *x.shape[1:])
-
-    def piece(args):
-        r, idx, mask, *rest = args
+    def piece(p):
+        start = jnp.minimum(p * ROW_CHUNK, n_b - ROW_CHUNK)
+        r, idx, mask, *rest = jax.tree.map(
+            lambda x: jax.lax.dynamic_slice_in_dim(x, start, ROW_CHUNK), arrays
+        )
         return fn(Block(r, idx, mask), *rest)
 
-    out = jax.lax.map(piece, jax.tree.map(cut, (rows, block.idx, block.mask, *extra)))
-    return jax.tree.map(lambda y: y.reshape(pieces * ROW_CHUNK, *y.shape[2:])[:n_b], out)
+    out = jax.lax.map(piece, jnp.arange(pieces))
+    overlap = pieces * ROW_CHUNK - n_b
+
+    def join(y):
+        head = y[:-1].reshape((pieces - 1) * ROW_CHUNK, *y.shape[2:])
+        return jnp.concatenate([head, y[-1, overlap:]])
+
+    return jax.tree.map(join, out)
 
 
 def row_values(x, rows):
@@ -450,13 +468,26 @@ class NeighbourBuilder:
         """A fresh record whose compact lists are packed from an existing big list ``big``
         (host side; ``big`` must hold the pairs, e.g. built at ``pos`` with this spec)."""
         packed = jax.jit(_compact, static_argnames="spec")(big, pos, h, self.spec)
-        return self._packed(big, pos, h, pos, h, packed, None, 0, 0)
+        grid_over = big.overflow(self.spec.grid)
+        return self._packed(big, pos, h, pos, h, packed, big.stats, grid_over, None, 0, 0)
 
     def _build(self, pos, h, prev=None, n_rebuilds=0, n_compactions=0) -> Neighbours:
         spec = self.spec
+        if not spec.two_level:  # one level: the lists are filled by the search itself
+            lists, stats = fill_lists(
+                pos, spec.radius(h), spec.keep_radii(h), spec.grid, spec.layouts(pos.shape[0])
+            )
+            packed = Packed(*(x for lst in lists for x in lst))
+            over = fill_overflow(stats, spec.grid)
+            return self._packed(
+                None, None, None, pos, h, packed, stats, over, prev, n_rebuilds, n_compactions
+            )
         big = search(pos, spec.radius(h), spec.grid)
         packed = _compact(big, pos, h, spec)
-        return self._packed(big, pos, h, pos, h, packed, prev, n_rebuilds, n_compactions)
+        over = big.overflow(spec.grid)
+        return self._packed(
+            big, pos, h, pos, h, packed, big.stats, over, prev, n_rebuilds, n_compactions
+        )
 
     def rebuild(self, nbrs: Neighbours, pos, h) -> Neighbours:
         """Rebuild both lists at ``pos`` (jit-safe); statistics and trouble flags accumulate."""
@@ -473,21 +504,34 @@ class NeighbourBuilder:
             pos,
             h,
             packed,
+            nbrs.big.stats,
+            nbrs.big.overflow(self.spec.grid),
             nbrs,
             nbrs.n_rebuilds,
             nbrs.n_compactions + 1,
         )
 
     def _packed(
-        self, big, big_pos, h_big, pos, h, packed: Packed, prev, n_rebuilds, n_compactions
+        self,
+        big,
+        big_pos,
+        h_big,
+        pos,
+        h,
+        packed: Packed,
+        stats,
+        grid_over,
+        prev,
+        n_rebuilds,
+        n_compactions,
     ) -> Neighbours:
         """The :class:`Neighbours` record of a compacted list, merged with the statistics and
-        trouble flags of ``prev`` (None: a fresh list)."""
+        trouble flags of ``prev`` (None: a fresh list). ``stats``: the search's chunk counts;
+        ``grid_over``: did they exceed its buffers?"""
         over = packed.over if packed.short is None else packed.over | packed.short_over
         counts, short_counts = packed.ranked, packed.short_ranked
         max_count = packed.ranked[-1]
-        stats = big.stats
-        overflow = over | big.overflow(self.spec.grid)
+        overflow = over | grid_over
         short = jnp.zeros((), bool)
         if prev is not None:
             counts = jnp.maximum(prev.counts, counts)

@@ -14,6 +14,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .cell_fill import fill_overflow, list_counts
 from .cell_search import grown_grid, plan_grid, search
 from .config import Config, Params
 from .density import h_tolerance, nominal_h, solve_h
@@ -62,6 +63,8 @@ def fit_neighbours(cfg: Config, pos, h, spec: NeighbourSpec):
     if spec.grid is None:
         spec = with_grid(cfg, spec, pos, h)
     radius = spec.radius(jnp.asarray(h))
+    if not spec.two_level:
+        return _fit_one_level(cfg, pos, h, spec, radius)
     for _ in range(20):
         guard_search(cfg, pos, spec)  # one-line ConfigError if it cannot fit
         big = _search(pos, radius, spec.grid)
@@ -84,6 +87,34 @@ def fit_neighbours(cfg: Config, pos, h, spec: NeighbourSpec):
 
 
 _search = jax.jit(search, static_argnames="grid")
+_list_counts = jax.jit(list_counts, static_argnames="grid")
+
+
+def _fit_one_level(cfg: Config, pos, h, spec: NeighbourSpec, radius):
+    """:func:`fit_neighbours` of a one-level spec: the counts of one sweep of the search
+    (no pairs kept) plan the blocks, and the builder fills the lists."""
+    n = pos.shape[0]
+    h = jnp.asarray(h)
+    for _ in range(20):
+        guard_search(cfg, pos, spec)
+        _, counts, stats = _list_counts(pos, radius, spec.keep_radii(h), spec.grid)
+        if bool(fill_overflow(stats, spec.grid)):
+            spec = spec.grown(grid=grown_grid(spec.grid, stats))
+            continue
+        counts = np.sort(np.asarray(counts), axis=1)
+        k_fit, blocks = plan_blocks(counts[0], cfg.neighbour_blocks, cfg.capacity_multiplier)
+        spec = spec.grown(k_max=k_fit, blocks=blocks)
+        if spec.split:
+            short_k, short_blocks = plan_blocks(
+                counts[1], cfg.neighbour_blocks, cfg.capacity_multiplier
+            )
+            spec = spec.grown(short_k_max=short_k, short_blocks=short_blocks)
+        guard_search(cfg, pos, spec)
+        nbrs = NeighbourBuilder(spec, n, cfg.dim).allocate(pos, h)
+        if not bool(nbrs.overflow):
+            return spec, nbrs
+        spec = spec.grown(grid=grown_grid(spec.grid, nbrs.search))
+    raise RuntimeError("could not size the neighbour list")
 
 
 def local_h(pos, mass, box: float, n_ngb: float, dim: int) -> np.ndarray:

@@ -122,6 +122,37 @@ def test_blocked_passes_equal_one_padded_block(two_phase):
     _close(cond[0], rates[0].dudt_cond)
 
 
+def test_passes_swept_in_pieces_equal_whole_blocks(two_phase, monkeypatch):
+    """Blocks of more than ROW_CHUNK rows are swept ROW_CHUNK rows at a time, the last piece
+    overlapping the one before it: the same per-row arithmetic, and the same gradient."""
+    import jax
+
+    from jaxsph import neighbours
+
+    sim, carry = two_phase
+    s, pairs = carry.state, carry.nbrs.pairs
+    cap = carry.nbrs.h_ref * (1 + sim.spec.margin)
+    args = (s.pos, s.vel, s.mass, s.h, s.rho, s.f, s.T, s.P, s.c, CFG.box, CFG.params())
+    n_ngb = jax.numpy.asarray(float(CFG.n_ngb))  # a float: differentiable like the engine's
+
+    def evaluate(pos):
+        d = density.solve_h(pos, s.mass, s.h, pairs, CFG.box, n_ngb, CFG, cap, 4, 0)
+        rates = forces.all_rates(pairs, pos, *args[1:], use_viscosity=True, use_conduction=True)
+        return d, rates
+
+    def observable(pos):
+        d, rates = evaluate(pos)
+        return jax.numpy.sum(d.rho**2) + jax.numpy.sum(rates.dudt)
+
+    whole = evaluate(s.pos), jax.grad(observable)(s.pos)
+    rows = max(b.idx.shape[0] for b in pairs.blocks)
+    monkeypatch.setattr(neighbours, "ROW_CHUNK", 96)  # 96 does not divide the block sizes
+    assert rows > 96 and any(b.idx.shape[0] % 96 for b in pairs.blocks)
+    pieces = evaluate(s.pos), jax.grad(observable)(s.pos)
+    for a, b in zip(leaves(whole), leaves(pieces), strict=True):
+        _close(a, b)
+
+
 @pytest.mark.parametrize(
     "trouble", ["narrow", pytest.param("few-wide-rows", marks=pytest.mark.slow)]
 )
