@@ -98,7 +98,7 @@ def main(argv=None) -> int:
         keys = {"dim": args.dim, "n": n, "n_ngb": args.n_ngb, "dtype": "float32"}
         for kv in args.set:
             k, v = kv.split("=", 1)
-            keys[k] = json.loads(v) if v[:1].isdigit() or v in ("true", "false") else v
+            keys[k] = json.loads(v) if v[:1].isdigit() or v in ("true", "false", "null") else v
         r = run_case(args.scene, keys, args.steps)
         if "error" in r:
             print(f"| {args.dim} | {args.n_ngb:g} | {n} | failed: {r['error']} |")

@@ -1,4 +1,4 @@
-"""Full-physics step throughput on a spinodal box (issues #2, #10, #12).
+"""Full-physics step throughput on a spinodal box: particle-steps and pair interactions per second.
 
     python benchmarks/step_throughput.py [--n-side 27] [--dim 3] [--n-ngb 64] [--steps 200]
         [--dtype float32] [--blocks 3] [--compact-skin 0.03|none] [--skin 0.1]
@@ -10,7 +10,7 @@ The case: a jittered lattice (27^3 = 19,683 particles in 3D), N_ngb 64, T0 = 0.8
 with the thermostat, kappa = 0.01, alpha = 1 (the Config defaults), float32.
 
 One run prints particle-steps/s, pair interactions/s (whole step, and per pass timed alone),
-compile time, jax-md rebuilds and re-compactions of the row-block list from the standing jax-md
+compile time, cell-search rebuilds and re-compactions of the row-block list from the standing
 list per 100 steps, neighbour storage per real pair (padded slots of all row blocks / pairs
 within the support max(h_i, h_j)) and peak memory (host RSS; the
 compiled chunk's XLA buffer sizes; device memory stats where the backend reports them).
@@ -224,7 +224,7 @@ def print_single(r: dict) -> None:
             "(numba ceiling 6.2e8)"
         )
     print(
-        f"rebuilds/100      {r['rebuilds_per_100']:.1f} jax-md rebuilds, "
+        f"rebuilds/100      {r['rebuilds_per_100']:.1f} cell-search rebuilds, "
         f"{r['compactions_per_100']:.1f} re-compactions (compact skin {r['compact_skin']})"
     )
     mem = f"peak host RSS     {r['rss_mib']:.0f} MiB"
@@ -322,7 +322,7 @@ def main(argv=None):
         default=None,
         help="Config.compact_skin (a number or none; default: Config's)",
     )
-    ap.add_argument("--skin", type=float, default=None, help="Config.skin (jax-md list)")
+    ap.add_argument("--skin", type=float, default=None, help="Config.skin (cell-search list)")
     ap.add_argument("--multiplier", type=float, default=None, help="Config.capacity_multiplier")
     ap.add_argument("--breakdown", action="store_true", help="add the profile_step breakdown")
     ap.add_argument("--repeat", type=int, default=20, help="repetitions per breakdown piece")

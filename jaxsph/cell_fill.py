@@ -189,4 +189,18 @@ def fill_overflow(stats, grid: Grid):
     return jnp.any(jnp.stack([stats[0], stats[2], stats[3]]) > caps)
 
 
-__all__ = ["fill_lists", "fill_overflow", "list_counts"]
+def fill_bytes(grid: Grid, n: int, slots: int, n_lists: int = 1) -> int:
+    """Peak bytes of one fill (XLA's temporaries) besides the lists it returns: one chunk's
+    candidates (about 14 values of 4 bytes each: indices, masks, r^2), its cell columns and
+    reverse pairs, the per-particle counts and placements, and the flat buffer that the
+    blocks are cut from (``slots`` entries of 4 bytes). A fit to XLA's buffer assignment on
+    the CPU: 48 to 67 bytes per candidate (2D slabs of 2e3 and 1e5 particles, float32 and
+    float64), so within 15 %."""
+    candidates = grid.cand_cap * 56
+    columns = grid.col_cap * 40
+    reverse = grid.extra_cap * 24 * n_lists
+    per_particle = n * (24 + 16 * n_lists)
+    return int(candidates + columns + reverse + per_particle + 4 * slots)
+
+
+__all__ = ["fill_bytes", "fill_lists", "fill_overflow", "list_counts"]

@@ -42,6 +42,9 @@ import numpy as np
 
 #: Target number of candidates per chunk: bounds the largest temporary (~60 bytes each).
 CHUNK_CANDIDATES = 1 << 20
+#: The same for a one-level fill (:mod:`jaxsph.cell_fill`), whose candidates carry about
+#: twice the temporaries; its sweeps cost O(candidates) per chunk, so more chunks cost little.
+FILL_CANDIDATES = 1 << 18
 #: Cell side over the upper-quartile search radius.
 CELL_FRACTION = 0.5
 
@@ -234,7 +237,14 @@ def search(pos, radius, grid: Grid) -> SearchResult:
     return SearchResult(own_i.reshape(-1), own_j.reshape(-1), rev_i, rev_j, jnp.max(counts, axis=0))
 
 
-def plan_grid(pos, radius, box: float, multiplier: float = 1.15, grid: Grid | None = None):
+def plan_grid(
+    pos,
+    radius,
+    box: float,
+    multiplier: float = 1.15,
+    grid: Grid | None = None,
+    candidates: int = CHUNK_CANDIDATES,
+):
     """A :class:`Grid` whose capacities hold the search of ``radius`` at ``pos`` (host side).
 
     Cells are half the upper-quartile radius wide (most particles scan 5^d cells, covering
@@ -242,7 +252,8 @@ def plan_grid(pos, radius, box: float, multiplier: float = 1.15, grid: Grid | No
     candidates; each capacity is ``multiplier`` times the largest chunk's count (measured),
     rounded up to one of 4 sizes per octave so that re-planned grids reuse compiled
     functions.
-    ``grid``: a previous grid whose cells and capacities are kept where larger.
+    ``grid``: a previous grid whose cells and capacities are kept where larger;
+    ``candidates``: the target per chunk (:data:`FILL_CANDIDATES` for a one-level fill).
     """
     pos, radius = jnp.asarray(pos), jnp.asarray(radius)
     n, dim = pos.shape
@@ -252,7 +263,7 @@ def plan_grid(pos, radius, box: float, multiplier: float = 1.15, grid: Grid | No
         side = box / cells
         # the typical row scans 5^d cells of the mean number density
         per_row = max(5.0**dim * side**dim * n / box**dim, 1.0)
-        chunk = int(min(n, max(64, CHUNK_CANDIDATES // per_row)))
+        chunk = int(min(n, max(64, candidates // per_row)))
         grid = Grid(float(box), cells, nice_size(5 ** (dim - 1) * chunk), chunk, 1, 1, 1)
 
     def cap(measured, old):
@@ -263,8 +274,8 @@ def plan_grid(pos, radius, box: float, multiplier: float = 1.15, grid: Grid | No
     top = np.asarray(chunk_counts(pos, radius, grid)).max(axis=0)
     grid = dataclasses.replace(grid, col_cap=cap(top[3], grid.col_cap))
     top = np.asarray(chunk_counts(pos, radius, grid)).max(axis=0)
-    if top[0] > 1.5 * CHUNK_CANDIDATES and grid.chunk > 64:  # chunks too large: cut, recount
-        chunk = max(64, int(grid.chunk * CHUNK_CANDIDATES / top[0]))
+    if top[0] > 1.5 * candidates and grid.chunk > 64:  # chunks too large: cut, recount
+        chunk = max(64, int(grid.chunk * candidates / top[0]))
         grid = dataclasses.replace(grid, chunk=chunk, col_cap=1, cand_cap=1)
         top = np.asarray(chunk_counts(pos, radius, grid)).max(axis=0)
         grid = dataclasses.replace(grid, col_cap=cap(top[3], 1))
@@ -306,6 +317,7 @@ def search_bytes(grid: Grid, n: int, dim: int, itemsize: int) -> int:
 
 __all__ = [
     "CHUNK_CANDIDATES",
+    "FILL_CANDIDATES",
     "Grid",
     "SearchResult",
     "cell_coords",

@@ -98,8 +98,10 @@ class Config:
     - ``compact_skin`` (0.03): skin of the compact row-block list that the passes use, as a
       fraction of the converged mean h, in (0, ``skin``]; it is re-compacted from the standing
       list (one gather) whenever two particles may have closed this gap. None: one level,
-      the compact list keeps the skin, no standing list is held (the least memory) and every
-      refresh is a cell search.
+      the compact list keeps the skin, no standing list is held and the cell search writes
+      the lists itself (:mod:`jaxsph.cell_fill`, the least memory); every refresh is a cell
+      search. A two-level run whose lists the memory guard refuses is set up with one level
+      instead, with a warning.
       With the cohesion option the skin is λ^d times this (at most ``skin``): a compaction
       of its long list costs about λ^d times more, the skin's extra pairs relatively less
       (liquid slabs, per step: 1.37x in 2D with λ = 2, 1.03x in 3D with λ = 1.5).

@@ -25,6 +25,7 @@ from typing import NamedTuple
 import jax
 import numpy as np
 
+from .cell_fill import fill_bytes
 from .cell_search import Grid, search_bytes
 from .config import ConfigError
 
@@ -61,10 +62,13 @@ class Estimate(NamedTuple):
 def estimate(spec, n: int, dim: int, itemsize: int, members: int = 1) -> Estimate:
     """The :class:`Estimate` of a run of ``n`` particles with ``spec`` (a grid planned)."""
     grid: Grid = spec.grid
-    search = search_bytes(grid, n, dim, itemsize)
     slots = spec.slots(n)
     if spec.split:
         slots += sum(r * k for r, k in spec.short_layout(n))
+    if spec.two_level:
+        search = search_bytes(grid, n, dim, itemsize)
+    else:  # the lists are filled by the search itself
+        search = fill_bytes(grid, n, slots, 2 if spec.split else 1)
     lists = slots * 5
     if spec.two_level:  # the standing big list is held between rebuilds
         lists += -(-n // grid.chunk) * (grid.pair_cap + grid.extra_cap) * 8

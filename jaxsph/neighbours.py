@@ -23,9 +23,10 @@ d_1 >= d_2 the two largest displacements of any particles (minimum image):
 - *rebuild* both lists otherwise (a cell search costs a few steps' work).
 
 Without a compact skin (``compact_skin = None``) the list is one level: the search radius is
-R_i = (1 + margin) reach h_i + skin, no big list is kept (the least memory), and every due
-compaction is a rebuild, due when any particle moved more than skin/2 or any h grew by more
-than margin/2. Guarantees, checked at run time:
+R_i = (1 + margin) reach h_i + skin, no big list is kept, the search fills the row blocks
+itself without any flat list of pairs (:mod:`jaxsph.cell_fill`: the least memory), and every
+due compaction is a rebuild, due when any particle moved more than skin/2 or any h grew by
+more than margin/2. Guarantees, checked at run time:
 
 - overflow of any list or search buffer (:meth:`jaxsph.cell_search.SearchResult.overflow`)
   and an h cap hit are flagged in :class:`Neighbours` so the driver redoes the chunk with

@@ -1,6 +1,6 @@
 """Neighbour-list sizing: the first h solve and the specs a list is allocated with.
 
-The jax-md list must reach every h (1 + margin) (λ h (1 + margin) with the cohesion option,
+The cell-search list must reach every h (1 + margin) (λ h (1 + margin) with the cohesion option,
 ``NeighbourSpec.reach``); the compact row blocks are planned from the
 measured neighbour counts (:func:`~jaxsph.neighbours.plan_blocks`).
 """
@@ -9,14 +9,15 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import warnings
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from .cell_fill import fill_overflow, list_counts
-from .cell_search import grown_grid, plan_grid, search
-from .config import Config, Params
+from .cell_search import CHUNK_CANDIDATES, FILL_CANDIDATES, grown_grid, plan_grid, search
+from .config import Config, ConfigError, Params
 from .density import h_tolerance, nominal_h, solve_h
 from .kernel import volume_factor
 from .memory import guard_search
@@ -40,8 +41,14 @@ def _plan_short(cfg: Config, spec: NeighbourSpec, nbrs: Neighbours, multiplier: 
 def with_grid(cfg: Config, spec: NeighbourSpec, pos, h) -> NeighbourSpec:
     """``spec`` with a cell grid sized for the search of ``h`` at ``pos`` (host side; the
     search buffers are measured, :func:`~jaxsph.cell_search.plan_grid`)."""
-    grid = plan_grid(pos, spec.radius(jnp.asarray(h)), spec.box, cfg.capacity_multiplier)
+    radius = spec.radius(jnp.asarray(h))
+    grid = plan_grid(pos, radius, spec.box, cfg.capacity_multiplier, None, _candidates(spec))
     return spec.grown(grid=grid)
+
+
+def _candidates(spec: NeighbourSpec) -> int:
+    """Candidates per chunk of the cell search of ``spec``."""
+    return CHUNK_CANDIDATES if spec.two_level else FILL_CANDIDATES
 
 
 def common_grid(cfg: Config, spec: NeighbourSpec, states) -> NeighbourSpec:
@@ -49,7 +56,8 @@ def common_grid(cfg: Config, spec: NeighbourSpec, states) -> NeighbourSpec:
     members of an ensemble share one grid; its cells are ``spec``'s)."""
     grid = spec.grid
     for s in states:
-        grid = plan_grid(s.pos, spec.radius(s.h), spec.box, cfg.capacity_multiplier, grid)
+        radius = spec.radius(s.h)
+        grid = plan_grid(s.pos, radius, spec.box, cfg.capacity_multiplier, grid, _candidates(spec))
     return spec.grown(grid=grid)
 
 
@@ -159,7 +167,8 @@ def initial_density(cfg: Config, pos, mass, params: Params):
         )
     )
     reach = 1.3 * h0
-    spec = initial_spec(reach, cfg.box, cfg)
+    # the first lists serve only this solve: one level (no standing list, the least memory)
+    spec = one_level(initial_spec(reach, cfg.box, cfg))
     for _ in range(10):
         spec, nbrs = fit_neighbours(cfg, pos, reach, spec)
         cap = nbrs.h_ref * (1.0 + spec.margin)
@@ -169,10 +178,29 @@ def initial_density(cfg: Config, pos, mass, params: Params):
         # the vapour's h outgrew the list: reach 1.5 times farther where h hit its cap (the
         # grid's cells are kept, its buffers grow if they must: fewer compilations)
         reach = jnp.where(dens.h >= cap, 1.5 * reach, reach)
-        spec = initial_spec(reach, cfg.box, cfg).grown(grid=spec.grid)
+        spec = one_level(initial_spec(reach, cfg.box, cfg)).grown(grid=spec.grid)
     spec = initial_spec(dens.h, cfg.box, cfg)  # skins: fractions of the converged mean h
-    spec, nbrs = fit_neighbours(cfg, pos, dens.h, spec)
+    try:
+        spec, nbrs = fit_neighbours(cfg, pos, dens.h, spec)
+    except ConfigError as refused:
+        if not spec.two_level:
+            raise
+        # the standing list does not fit: one level needs the least memory
+        try:
+            spec, nbrs = fit_neighbours(cfg, pos, dens.h, one_level(spec))
+        except ConfigError:
+            raise refused from None
+        warnings.warn(
+            f"{refused} -- using one-level neighbour lists instead (compact_skin = None)",
+            stacklevel=2,
+        )
     return spec, nbrs, dens
+
+
+def one_level(spec: NeighbourSpec) -> NeighbourSpec:
+    """``spec`` with one level (no standing list: every due compaction is a rebuild, and
+    the search fills the lists itself, :mod:`jaxsph.cell_fill`) and no cell grid yet."""
+    return dataclasses.replace(spec, compact_skin=None, grid=None)
 
 
 def _with_compact_skin(cfg: Config, spec: NeighbourSpec, h) -> NeighbourSpec:

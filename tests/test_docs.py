@@ -84,7 +84,7 @@ def test_a_mistyped_key_gets_the_closest_known_keys():
 #: Files that still cite documents outside the repository and are being rewritten; remove a
 #: name from here once its file is clean (the test then keeps it clean).
 PENDING: set[str] = set()
-OUTSIDE = re.compile(r"shared/|sheet §|physics sheet|sheet open point|issue #\d")
+OUTSIDE = re.compile(r"shared/|sheet §|physics sheet|sheet open point|issues? #\d")
 
 
 def test_nothing_refers_to_documents_outside_the_repository():

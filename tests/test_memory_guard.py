@@ -9,13 +9,14 @@ import types
 import h5py
 import jax
 import jax.numpy as jnp
+import numpy as np
 import pytest
 
-from jaxsph import cell_search, memory
+from jaxsph import cell_fill, cell_search, memory
 from jaxsph.cli import main
 from jaxsph.config import Config, ConfigError
 from jaxsph.ensemble import setup_ensemble
-from jaxsph.neighbours import NeighbourBuilder
+from jaxsph.neighbours import NeighbourBuilder, plan_blocks
 from jaxsph.scenes.collision import two_slabs
 from jaxsph.scenes.glass import relax_glass
 from jaxsph.simulation import setup
@@ -50,6 +51,23 @@ def test_search_estimate_matches_xla_buffer_assignment(slabs, dtype):
     xla = stats.temp_size_in_bytes + stats.output_size_in_bytes
     est = cell_search.search_bytes(grid, len(pos), 2, jnp.dtype(dtype).itemsize)
     assert est == pytest.approx(xla, rel=0.25)
+
+
+@pytest.mark.parametrize("dtype", [jnp.float32, jnp.float64])
+def test_fill_estimate_matches_xla_buffer_assignment(slabs, dtype):
+    # the one-level fill's figure (fill_bytes, besides the lists it returns) against XLA's
+    # temp buffers of the compiled fill: within the 25 % the guard promises
+    pos = jnp.asarray(slabs[0], dtype)
+    h = jnp.where(pos[:, 0] < 0.5, 0.02, 0.05).astype(dtype)
+    grid = cell_search.plan_grid(pos, h, 1.0, candidates=cell_search.FILL_CANDIDATES)
+    counts = jnp.sort(cell_fill.list_counts(pos, h, (), grid)[1][0])
+    k_max, blocks = plan_blocks(np.asarray(counts), 3, 1.15)
+    layout = (*blocks, (len(pos) - sum(r for r, _ in blocks), k_max))
+    slots = sum(r * k for r, k in layout)
+    fill = jax.jit(cell_fill.fill_lists, static_argnums=(3, 4))
+    stats = fill.lower(pos, h, (), grid, (layout,)).compile().memory_analysis()
+    est = cell_fill.fill_bytes(grid, len(pos), slots)
+    assert est == pytest.approx(stats.temp_size_in_bytes, rel=0.25)
 
 
 def test_set_up_is_refused_before_any_list_is_allocated(slabs, monkeypatch):
@@ -104,7 +122,9 @@ def test_restart_is_checked(tmp_path, capsys):
 def test_ensemble_counts_every_member(slabs):
     # a limit between the estimates of two and of three members: three are refused at once
     pos, mass = slabs
-    cfg = Config(dim=2, n_ngb=20)
+    # one level: the set-up's first lists (one level, 1.3 times the first h) then stay below
+    # the limit of 2.5 final members, so the refusal is the batch's
+    cfg = Config(dim=2, n_ngb=20, compact_skin=None)
     spec = setup(cfg, pos, mass, T=0.8)[0].spec
     two, three = (memory.estimate(spec, len(pos), 2, 8, members=b).bytes for b in (2, 3))
     limit = 0.5 * (two + three) / 1e9

@@ -54,7 +54,13 @@ from scipy.spatial import cKDTree
 from jaxsph import kernel
 from jaxsph.config import Config
 from jaxsph.io.atomic import atomic_path
-from jaxsph.neighbours import NeighbourBuilder, NeighbourSpec, minimum_image
+from jaxsph.neighbours import (
+    NeighbourBuilder,
+    NeighbourSpec,
+    map_blocks,
+    pair_separations,
+    row_values,
+)
 from jaxsph.sizing import fit_neighbours, grown_spec
 
 #: Changes whenever the relaxation changes its output; part of the cache key.
@@ -93,32 +99,31 @@ def random_positions(dim: int, n: int, seed: int, box: float = 1.0) -> np.ndarra
     return _wrap(np.random.default_rng(seed).uniform(0.0, box, size=(n, dim)), box)
 
 
-def _pairs(pos, nbrs, box):
-    """Minimum-image components x_i - x_j ([n, K] each), distances, the valid-pair mask and
-    the neighbour indices of the one-block list ``nbrs`` (padding: the particle itself).
+def _density_pass(pos, nbrs, box, mass, h0, dim):
+    """Summation density at the fixed h0, with the self term, swept over pieces of rows
+    (:func:`~jaxsph.neighbours.map_blocks`: no per-pair array of the whole list)."""
 
-    Each coordinate is gathered on its own (much faster on CPU than gathering [n, K, dim]).
-    """
-    (block,) = nbrs.pairs.blocks
-    idx, mask = block.idx, block.mask
-    comps = [minimum_image(x[:, None] - x[idx], box) for x in pos.T]
-    r = jnp.sqrt(sum(d * d for d in comps))
-    return comps, jnp.where(mask, r, 0.0), mask, idx
+    def block(b):
+        r = jnp.sqrt(pair_separations(pos, b.idx, box, b.rows)[1])
+        wij = jnp.where(b.mask, kernel.w(r, h0, dim), 0.0)
+        return mass * (jnp.sum(wij, axis=1) + kernel.w_self(h0, dim))
 
-
-def _density(r, mask, mass, h, dim):
-    """Summation density with the self term; ``h`` is a scalar or an [n, 1] column."""
-    wij = jnp.where(mask, kernel.w(r, h, dim), 0.0)
-    return mass * (jnp.sum(wij, axis=1) + kernel.w_self(jnp.reshape(h, -1), dim))
+    return map_blocks(block, nbrs.pairs)
 
 
 def _acceleration(pos, nbrs, box, mass, h0, dim, p0):
     """Relaxation acceleration a_i (module docstring) and the fixed-h0 density rho_i."""
-    comps, r, mask, safe = _pairs(pos, nbrs, box)
-    rho = _density(r, mask, mass, h0, dim)
+    rho = _density_pass(pos, nbrs, box, mass, h0, dim)
     a = p0 / rho**2 + (rho - jnp.mean(rho))
-    coef = jnp.where(mask, mass * (a[:, None] + a[safe]) * kernel.f_grad(r, h0, dim), 0.0)
-    return jnp.stack([-jnp.sum(coef * d, axis=1) for d in comps], axis=1), rho
+
+    def block(b):
+        comps, r2 = pair_separations(pos, b.idx, box, b.rows)
+        r = jnp.where(b.mask, jnp.sqrt(r2), 0.0)
+        a_ij = row_values(a, b.rows)[:, None] + a[b.idx]
+        coef = jnp.where(b.mask, mass * a_ij * kernel.f_grad(r, h0, dim), 0.0)
+        return jnp.stack([-jnp.sum(coef * d, axis=1) for d in comps], axis=1)
+
+    return map_blocks(block, nbrs.pairs), rho
 
 
 def _neighbour_config(dim: int, memory_limit_gb: float | None) -> Config:
@@ -179,8 +184,7 @@ def _compiled(dyn: Dynamics, spec: NeighbourSpec):
     def chunk_fn(state, nbrs, p0):
         (state, nbrs), _ = lax.scan(step, (state, nbrs), p0)
         nbrs = builder.update(nbrs, state.pos, jnp.full(dyn.n, h0, state.pos.dtype))
-        _, r, mask, _ = _pairs(state.pos, nbrs, box)
-        rho = _density(r, mask, mass, h0, dim)
+        rho = _density_pass(state.pos, nbrs, box, mass, h0, dim)
         return state, nbrs, jnp.std(rho) / jnp.mean(rho)
 
     return chunk_fn
