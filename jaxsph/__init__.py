@@ -12,8 +12,8 @@ The public surface, enough for a notebook::
     snap = jaxsph.read_snapshot("runs/sd/snapshot_0003.hdf5")
 
 Submodules: :mod:`jaxsph.analysis` (phase diagram, lengths, fits, figures), :mod:`jaxsph.eos`,
-:mod:`jaxsph.fitting` (optax), :mod:`jaxsph.scenes`, :mod:`jaxsph.io` and one module per
-physical term.
+:mod:`jaxsph.fitting` (optax), :mod:`jaxsph.scenes`, :mod:`jaxsph.presets` (named sets of keys,
+e.g. ``preset="paper"``), :mod:`jaxsph.io` and one module per physical term.
 """
 
 __version__ = "0.1.0"
@@ -104,6 +104,7 @@ __all__ = [
     "lattice",
     "list_snapshots",
     "member",
+    "presets",
     "read_series",
     "read_snapshot",
     "restart",

@@ -1,13 +1,14 @@
-"""Scenes as data: defaults per dimension, overrides, masses and the initial fields."""
+"""Scenes as data: defaults per dimension, presets, overrides, masses and the initial fields."""
 
 import numpy as np
 import pytest
 
-from jaxsph import integrate, scenes
+import jaxsph
+from jaxsph import integrate, presets, scenes
 from jaxsph.config import ConfigError
 from jaxsph.scenes import registry
 from jaxsph.scenes.conduction import step_temperature
-from jaxsph.scenes.spinodal import PAPER_T0S
+from jaxsph.scenes.spinodal import PAPER_T0S, SWEEP_T0S
 
 TINY = {"dim": 2, "n": 400, "n_ngb": 20, "t_end": 4e-3, "out_every": 2e-3, "dt_max": 1e-3}
 
@@ -30,24 +31,123 @@ def test_every_scene_is_listed_with_default_first():
     }
 
 
-def test_3d_defaults_are_the_papers_and_2d_defaults_are_small():
-    p3 = scenes.resolve(scenes.get_scene("spinodal"))
-    assert (p3["dim"], p3["n"], p3["n_ngb"], p3["dt_max"]) == (3, 100_000, 250.0, 1e-4)
-    assert (p3["rho0"], p3["T0"], p3["kappa"], p3["alpha"], p3["thermostat"]) == (
+#: Every scene's default (no keys given): (dim, N, n_ngb, t_end, dt_max, members).
+LAPTOP_DEFAULTS = {
+    "default": (2, 2000, 30.0, 3.0, 2e-3, 1),
+    "spinodal": (2, 2000, 30.0, 5.0, 2e-3, 1),
+    "quench-sweep": (2, 2000, 30.0, 1.5, 2e-3, 4),
+    "seed-sweep": (2, 2000, 30.0, 1.5, 2e-3, 4),
+    "nucleation": (2, 2000, 30.0, 5.0, 2e-3, 1),
+    "conduction": (2, 4096, 40.0, 5.0, 1e-3, 1),
+    "conduction-dynamic": (2, 4096, 40.0, 5.0, 1e-3, 1),
+    "slab": (2, 3000, 30.0, 4.0, 2e-3, 1),
+    "droplet": (2, 2000, 30.0, 2.0, 2e-3, 1),
+    "coalescence": (2, 2000, 30.0, 2.0, 2e-3, 1),
+    "collision": (2, 2000, 30.0, 0.3, 1e-3, 1),
+}
+
+#: Bound on members x N x n_ngb x t_end / dt_max, the pair-steps a default needs at dt_max (the
+#: Eq. 13 criteria only shorten the step). The `default` scene's 9e7 takes about 3 min on two
+#: CPU cores; the largest default, conduction-dynamic's 8.2e8, took 16 steps/s there under
+#: load (its Courant step, 7.4e-4, sets 6800 steps: about 7 min). The paper's configuration is
+#: 5e12 per run.
+LAPTOP_PAIR_STEPS = 1e9
+
+
+def _sizes(params, scene):
+    members = len(scene.members(params)) if scene.members is not None else 1
+    return (params["dim"], params["n"], params["n_ngb"], params["t_end"], params["dt_max"], members)
+
+
+def test_every_default_runs_on_a_laptop():
+    assert set(LAPTOP_DEFAULTS) == set(scenes.scene_names())
+    for name in scenes.scene_names():
+        scene = scenes.get_scene(name)
+        p = scenes.resolve(scene)
+        assert _sizes(p, scene) == LAPTOP_DEFAULTS[name], name
+        dim, n, n_ngb, t_end, dt_max, members = LAPTOP_DEFAULTS[name]
+        assert members * n * n_ngb * t_end / dt_max <= LAPTOP_PAIR_STEPS, name
+        assert p["dtype"] == "float64", name
+
+
+def test_3d_defaults_are_small_3d_runs():
+    for name in ("default", "spinodal", "quench-sweep", "seed-sweep", "nucleation"):
+        p = scenes.resolve(scenes.get_scene(name), {"dim": "3"})
+        assert (p["dim"], p["n"], p["n_ngb"], p["dt_max"]) == (3, 8000, 60.0, 2e-3), name
+    for name in ("conduction", "conduction-dynamic"):
+        p = scenes.resolve(scenes.get_scene(name), {"dim": 3})
+        assert (p["dim"], p["n"], p["n_ngb"], p["dt_max"]) == (3, 8000, 60.0, 1e-3), name
+    p2 = scenes.resolve(scenes.get_scene("spinodal"))
+    assert (p2["rho0"], p2["T0"], p2["kappa"], p2["alpha"], p2["thermostat"]) == (
         0.5,
         0.8,
         0.01,
         1.0,
         True,
     )
-    p2 = scenes.resolve(scenes.get_scene("spinodal"), {"dim": "2"})
-    assert p2["dim"] == 2 and p2["n_ngb"] < 60 and p2["n"] < 10_000
     c = scenes.resolve(scenes.get_scene("conduction"))
     assert (c["rho0"], c["T0"], c["T_left"], c["T_right"]) == (1.5, 0.9, 0.8, 1.0)
     assert c["fixed_particles"] and not c["thermostat"]
     assert not scenes.resolve(scenes.get_scene("conduction-dynamic"))["fixed_particles"]
     assert scenes.resolve(scenes.get_scene("nucleation"))["T0"] == 1.1
-    assert scenes.resolve(scenes.get_scene("default"))["dim"] == 2
+
+
+def test_paper_preset_is_the_papers_configuration():
+    p = jaxsph.scene_parameters("spinodal", preset="paper")
+    assert (p["dim"], p["n"], p["n_ngb"], p["dtype"], p["compact_skin"]) == (
+        3,
+        100_000,
+        250.0,
+        "float32",
+        None,
+    )
+    assert (p["dt_max"], p["t_end"], p["rho0"], p["T0"], p["kappa"], p["alpha"]) == (
+        1e-4,
+        20.0,
+        0.5,
+        0.8,
+        0.01,
+        1.0,
+    )
+    assert p == scenes.resolve(scenes.get_scene("default"), preset="paper")
+    assert scenes.resolve(scenes.get_scene("nucleation"), preset="paper")["t_end"] == 50.0
+    sweep = scenes.get_scene("quench-sweep")
+    q = scenes.resolve(sweep, preset="paper")
+    assert [m["T0"] for _, m in sweep.members(q)] == list(PAPER_T0S) and not q["batched"]
+    assert (q["dim"], q["n"], q["n_ngb"], q["dtype"]) == (3, 100_000, 250.0, "float32")
+    seeds = scenes.resolve(scenes.get_scene("seed-sweep"), preset="paper")
+    assert seeds["seeds"] == (0, 1, 2, 3) and not seeds["batched"] and seeds["n"] == 100_000
+    for name in ("conduction", "conduction-dynamic"):
+        c = scenes.resolve(scenes.get_scene(name), preset="paper")
+        assert (c["dim"], c["n"], c["n_ngb"], c["dt_max"], c["dtype"], c["compact_skin"]) == (
+            3,
+            10_000,
+            250.0,
+            1e-4,
+            "float32",
+            None,
+        )
+    # the keys one sets still win over the preset's, and the preset's dim picks the defaults
+    mine = scenes.resolve(scenes.get_scene("spinodal"), {"n": "50000", "T0": 0.7}, "paper")
+    assert (mine["dim"], mine["n"], mine["n_ngb"], mine["T0"]) == (3, 50_000, 250.0, 0.7)
+    assert presets.PRESETS["paper"]["spinodal"] == presets.PAPER_SPINODAL
+
+
+@pytest.mark.parametrize(
+    "scene, preset, words",
+    [
+        ("spinodal", "papr", ["unknown preset 'papr'", "allowed paper", "did you mean paper?"]),
+        ("slab", "paper", ["unknown preset 'paper' for scene slab", "allowed none", "spinodal"]),
+        ("droplet", "nosuch", ["unknown preset 'nosuch'", "allowed none"]),
+    ],
+)
+def test_unknown_preset_is_refused_in_one_line(scene, preset, words):
+    with pytest.raises(ConfigError) as err:
+        scenes.resolve(scenes.get_scene(scene), preset=preset)
+    message = str(err.value)
+    assert "\n" not in message
+    for word in words:
+        assert word in message, message
 
 
 def test_overrides_are_coerced_from_strings_and_toml_values():
@@ -85,11 +185,14 @@ def test_bad_overrides_name_the_key_and_value(overrides, key):
     assert key in message and "allowed" in message and "\n" not in message
 
 
-def test_quench_sweep_members_default_to_the_paper_list():
+def test_quench_sweep_members_default_to_four_of_the_papers_T0s():
     scene = scenes.get_scene("quench-sweep")
     members = scene.members(scenes.resolve(scene, {"dim": 2}))
-    assert [p["T0"] for _, p in members] == list(PAPER_T0S)
-    assert members[3][0] == "T0_0.80" and members[2][0] == "T0_0.75"
+    assert [p["T0"] for _, p in members] == [0.6, 0.7, 0.8, 0.9] == list(SWEEP_T0S)
+    assert set(SWEEP_T0S) <= set(PAPER_T0S)
+    assert members[2][0] == "T0_0.80" and members[0][0] == "T0_0.60"
+    paper = scene.members(scenes.resolve(scene, preset="paper"))
+    assert [m for m, _ in paper][2:4] == ["T0_0.75", "T0_0.80"]
     two = scene.members(scenes.resolve(scene, {"dim": 2, "T0s": "0.8, 1.05"}))
     assert [(m, p["T0"]) for m, p in two] == [("T0_0.80", 0.8), ("T0_1.05", 1.05)]
     with pytest.raises(ConfigError, match="T0s"):

@@ -7,6 +7,11 @@ u_i = k T_init(x_i) - a rho0, so the SPH temperature carries the density noise a
 - ``conduction``: particles held at rest (``Config(fixed_particles=True)``); with
   ``thermostat=true`` the scaling thermostat holds the mean at T0 = 0.9 (the conserved mean).
 - ``conduction-dynamic``: the same start with the particles released.
+
+The defaults run on a laptop: 2D, N = 4096, N_ngb = 40 to t = 5 (the static test in seconds,
+the dynamic one, whose Courant step is ~7e-4, in minutes); ``dim=3`` gives N = 8000, N_ngb = 60
+(docs/accuracy.md: profiles to 6e-4). The paper's 3D N = 1e4, N_ngb = 250, dt_max = 1e-4 is
+the ``paper`` preset (:mod:`jaxsph.presets`).
 """
 
 from __future__ import annotations
@@ -15,13 +20,15 @@ from typing import Any
 
 import numpy as np
 
+from jaxsph.presets import scene_presets
 from jaxsph.scenes.registry import Scene, SceneSetup, particle_mass, register, split
 
 KEYS = {"T_left": "float", "T_right": "float"}
 
+#: Laptop sizes per dimension (the paper's 3D N = 1e4, N_ngb = 250 is the ``paper`` preset).
 _SIZES = {
     2: {"n": 4096, "n_ngb": 40.0},
-    3: {"n": 10000, "n_ngb": 250.0},
+    3: {"n": 8000, "n_ngb": 60.0},
 }
 
 
@@ -78,11 +85,13 @@ CONDUCTION = register(
         name="conduction",
         summary=(
             "static thermal interface: rho0 = 1.5, T 0.8 | 1.0 at x = L/2, particles held at "
-            "rest; thermostat=true holds T0 = 0.9 (3D default N = 1e4, n_ngb = 250)"
+            "rest; thermostat=true holds T0 = 0.9 (--preset paper: 3D N = 1e4, n_ngb = 250)"
         ),
         defaults=lambda dim: _defaults(dim, fixed=True),
         build=lambda params: build("conduction", params),
         keys=KEYS,
+        default_dim=2,
+        presets=scene_presets("conduction"),
     )
 )
 
@@ -93,5 +102,7 @@ CONDUCTION_DYNAMIC = register(
         defaults=lambda dim: _defaults(dim, fixed=False),
         build=lambda params: build("conduction-dynamic", params),
         keys=KEYS,
+        default_dim=2,
+        presets=scene_presets("conduction-dynamic"),
     )
 )

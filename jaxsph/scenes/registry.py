@@ -7,7 +7,9 @@ defaults plus user overrides (strings from ``--set key=value`` or typed values f
 checked parameters; the scene's ``build`` turns those into a :class:`SceneSetup`.
 
 Defaults may depend on the dimension: a scene's ``defaults(dim)`` is evaluated for the
-requested ``dim`` before the overrides are applied.
+requested ``dim`` before the overrides are applied. A named preset (:mod:`jaxsph.presets`,
+e.g. ``paper``) is laid over the defaults and under the overrides; its ``dim`` selects the
+defaults unless the overrides give one.
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ import numpy as np
 from jaxsph.config import Config, ConfigError
 from jaxsph.docs_reference import unknown_key_message
 from jaxsph.kernel import volume_factor
+from jaxsph.presets import unknown_preset_message
 
 #: Scene keys every scene has, with their kinds (see :func:`coerce`).
 COMMON_KEYS = {
@@ -77,6 +80,7 @@ class Scene:
       None for a single run.
     - ``series``: ``(columns, row)``, the scene's own ``series.csv`` columns and the function
       ``row(pos, rho, T, P, h, mass, box, params)`` giving them for one output; None: none.
+    - ``presets``: preset name -> keys laid over the defaults (:mod:`jaxsph.presets`).
     """
 
     name: str
@@ -87,6 +91,7 @@ class Scene:
     default_dim: int = 3
     members: Callable[[dict[str, Any]], list[tuple[str, dict[str, Any]]]] | None = None
     series: tuple[tuple[str, ...], Callable[..., dict[str, float]]] | None = None
+    presets: Mapping[str, Mapping[str, Any]] = dataclasses.field(default_factory=dict)
 
     def allowed_keys(self) -> dict[str, str]:
         """Every key this scene accepts, name -> kind."""
@@ -235,8 +240,11 @@ def coerce(key: str, value, kind: str):
 # Resolution and checks
 
 
-def resolve(scene: Scene, overrides: Mapping[str, Any] | None = None) -> dict[str, Any]:
-    """Scene defaults with ``overrides`` applied, coerced and range-checked.
+def resolve(
+    scene: Scene, overrides: Mapping[str, Any] | None = None, preset: str | None = None
+) -> dict[str, Any]:
+    """Scene defaults, then the keys of ``preset`` (a name in ``scene.presets``), then
+    ``overrides``, coerced and range-checked.
 
     **Returns:** a flat dict holding every Config field and every scene key.
     """
@@ -245,12 +253,17 @@ def resolve(scene: Scene, overrides: Mapping[str, Any] | None = None) -> dict[st
     for key, value in overrides.items():
         if key not in kinds:
             raise ConfigError(unknown_key_message(key, value, f"scene {scene.name}", kinds))
+    chosen = {}
+    if preset is not None:
+        if preset not in scene.presets:
+            raise ConfigError(unknown_preset_message(preset, scene.name, scene.presets))
+        chosen = {k: coerce(k, v, kinds[k]) for k, v in scene.presets[preset].items()}
     typed = {k: coerce(k, v, kinds[k]) for k, v in overrides.items()}
-    dim = typed.get("dim", scene.default_dim)
+    dim = typed.get("dim", chosen.get("dim", scene.default_dim))
     if dim not in (2, 3):
         raise ConfigError(f"invalid dim = {dim!r}: allowed 2 or 3")
     base = {f.name: f.default for f in dataclasses.fields(Config)}
-    params = {**base, **scene.defaults(dim), **typed}
+    params = {**base, **scene.defaults(dim), **chosen, **typed}
     params["dim"] = dim
     check(params)
     return params

@@ -13,9 +13,12 @@ density (``setup(..., T=T0)``), so every particle starts exactly at T0
   exponent.
 - ``nucleation``: T0 = 1.1, just below T_c = 32/27 (droplets nucleate).
 
-3D defaults are the paper's (N = 1e5, n_ngb = 250, dt_max = 1e-4: GPU scale); 2D defaults are
-a resolution that runs on a laptop with the adaptive timestep (dt_max = 2e-3; after demixing the
-Eq. 13 Courant criterion binds at dt ~ 7e-4).
+The defaults run on a laptop: 2D, N = 2000, N_ngb = 30 with the adaptive timestep (dt_max =
+2e-3; after demixing the Eq. 13 Courant criterion binds at dt ~ 7e-4), to t_end = 5 (the
+sweeps: four members to t = 1.5; ``default``: t = 3). ``dim=3`` gives N = 8000, N_ngb = 60 at
+the same dt_max (about 8 times the pair work per step). The paper's configuration (3D, N =
+1e5, N_ngb = 250, dt_max = 1e-4, to t = 20; GPU scale) is the ``paper`` preset
+(:mod:`jaxsph.presets`).
 
 The glass's relaxation is stopped at the paper's density noise, sigma_rho/rho = ``glass_noise``
 = 1.1e-3 by default (docs/equations.md §10; :func:`jaxsph.scenes.glass.glass`), since spinodal
@@ -28,10 +31,9 @@ from __future__ import annotations
 from typing import Any
 
 from jaxsph.config import ConfigError
+from jaxsph.presets import PAPER_T0S as PAPER_T0S  # the paper's quench temperatures
+from jaxsph.presets import scene_presets
 from jaxsph.scenes.registry import Scene, SceneSetup, particle_mass, register, split
-
-#: The paper's quench temperatures (Table II).
-PAPER_T0S = (0.6, 0.7, 0.75, 0.8, 0.85, 0.9, 0.95, 1.0, 1.05, 1.1)
 
 #: The paper's glass noise sigma_rho/rho (docs/equations.md §10: 5.7e-4 absolute at rho0 = 0.5).
 PAPER_GLASS_NOISE = 1.1e-3
@@ -39,13 +41,21 @@ PAPER_GLASS_NOISE = 1.1e-3
 #: The scene key every spinodal scene has: the glass's target sigma_rho/rho (0: fully relaxed).
 KEYS = {"glass_noise": "float"}
 
+#: Laptop sizes per dimension (the paper's 3D N = 1e5, N_ngb = 250 is the ``paper`` preset).
 _SIZES = {
     2: {"n": 2000, "n_ngb": 30.0, "dt_max": 2e-3},
-    3: {"n": 100_000, "n_ngb": 250.0, "dt_max": 1e-4},
+    3: {"n": 8000, "n_ngb": 60.0, "dt_max": 2e-3},
 }
 
-#: The embedded default: 2D, thermostat, sized for about 3 minutes on two CPU cores.
-DEFAULT_RUN = {**_SIZES[2], "t_end": 3.0, "out_every": 0.05}
+#: The embedded default: thermostat, to t = 3 (2D: about 3 minutes on two CPU cores).
+DEFAULT_RUN = {"t_end": 3.0, "out_every": 0.05}
+
+#: The quench sweep's default T0s: four of the paper's that demix by t = 1.5 at 2D N = 2000
+#: (t_D = 0.16 ... 1.3, docs/accuracy.md); the ``paper`` preset has all ten.
+SWEEP_T0S = (0.6, 0.7, 0.8, 0.9)
+
+#: End time and output interval of the sweeps' laptop default (four members).
+SWEEP_RUN = {"t_end": 1.5, "out_every": 0.05}
 
 
 def _defaults(dim: int, **changes) -> dict[str, Any]:
@@ -56,8 +66,8 @@ def _defaults(dim: int, **changes) -> dict[str, Any]:
         "thermostat": True,
         "kappa": 0.01,
         "alpha": 1.0,
-        "t_end": 20.0,
-        "out_every": 0.1 if dim == 2 else 0.2,
+        "t_end": 5.0,
+        "out_every": 0.1,
         "seed": 0,
         "dtype": "float64",
         "glass_noise": PAPER_GLASS_NOISE,
@@ -128,11 +138,13 @@ SPINODAL = register(
         name="spinodal",
         summary=(
             "quench of rho0 = 0.5 to T0 = 0.8 with thermostat (thermostat=false for nt); "
-            "3D default is the paper's N = 1e5 (GPU scale), dim=2 runs on a laptop"
+            "--preset paper: the paper's 3D N = 1e5 to t = 20 (GPU scale)"
         ),
         defaults=_defaults,
         build=lambda params: build("spinodal", params),
         keys=KEYS,
+        default_dim=2,
+        presets=scene_presets("spinodal"),
     )
 )
 
@@ -143,10 +155,11 @@ DEFAULT = register(
             "what `jaxsph run` runs: 2D spinodal at T0 = 0.8 with thermostat, N = 2000, "
             "n_ngb = 30, to t = 3 (about 3 min on 2 CPU cores)"
         ),
-        defaults=lambda dim: _defaults(dim, **(DEFAULT_RUN if dim == 2 else {})),
+        defaults=lambda dim: _defaults(dim, **DEFAULT_RUN),
         build=lambda params: build("default", params),
         keys=KEYS,
         default_dim=2,
+        presets=scene_presets("default"),
     )
 )
 
@@ -154,13 +167,16 @@ QUENCH_SWEEP = register(
     Scene(
         name="quench-sweep",
         summary=(
-            "spinodal for each T0 in T0s (default the paper's 0.6 ... 1.1), each in "
-            "OUT/T0_0.80/ ...: one after another, or in one compiled call with batched=true"
+            "spinodal for each T0 in T0s (default 0.6, 0.7, 0.8, 0.9; --preset paper: the "
+            "paper's ten), each in OUT/T0_0.80/ ...: one after another, or in one compiled "
+            "call with batched=true"
         ),
-        defaults=lambda dim: _defaults(dim, T0s=PAPER_T0S, batched=False),
+        defaults=lambda dim: _defaults(dim, T0s=SWEEP_T0S, batched=False, **SWEEP_RUN),
         build=lambda params: build("quench-sweep", params),
         keys={**KEYS, "T0s": "floats", "batched": "bool"},
         members=sweep_members,
+        default_dim=2,
+        presets=scene_presets("quench-sweep"),
     )
 )
 
@@ -171,19 +187,26 @@ SEED_SWEEP = register(
             "spinodal for each glass seed in seeds (default 0 ... 3), batched in one compiled "
             "call; the report gives the mean and spread of t_D and of the growth exponent"
         ),
-        defaults=lambda dim: _defaults(dim, seeds=(0, 1, 2, 3), batched=True),
+        defaults=lambda dim: _defaults(dim, seeds=(0, 1, 2, 3), batched=True, **SWEEP_RUN),
         build=lambda params: build("seed-sweep", params),
         keys={**KEYS, "seeds": "ints", "batched": "bool"},
         members=seed_members,
+        default_dim=2,
+        presets=scene_presets("seed-sweep"),
     )
 )
 
 NUCLEATION = register(
     Scene(
         name="nucleation",
-        summary="spinodal set-up at T0 = 1.1, just below T_c: droplets nucleate (run to t = 50)",
-        defaults=lambda dim: _defaults(dim, T0=1.1, t_end=50.0),
+        summary=(
+            "spinodal set-up at T0 = 1.1, just below T_c, where droplets nucleate: slowly, the "
+            "default's t = 5 is a short look; --preset paper runs 3D N = 1e5 to t = 50"
+        ),
+        defaults=lambda dim: _defaults(dim, T0=1.1),
         build=lambda params: build("nucleation", params),
         keys=KEYS,
+        default_dim=2,
+        presets=scene_presets("nucleation"),
     )
 )
