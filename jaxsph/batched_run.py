@@ -34,8 +34,10 @@ def run_members(
     members: Sequence[tuple[str, Mapping[str, Any]]],
     outdir: Path,
     progress: run.ProgressFn | None = None,
+    on_start: run.StartFn | None = None,
 ) -> list[run.RunResult]:
-    """Build every member's start, run them as one ensemble into ``outdir/<member>``.
+    """Build every member's start, run them as one ensemble into ``outdir/<member>``;
+    ``on_start`` gets the ensemble's :class:`~jaxsph.run.StartEstimate` after its set-up.
 
     **Returns:** one :class:`~jaxsph.run.RunResult` per member, in order.
     """
@@ -59,9 +61,14 @@ def run_members(
     )
     values = {k: [getattr(s.config, k) for s in setups] for k in _PARAM_FIELDS}
     params = ensemble.ensemble_params(cfg, len(setups), dtype, **values)
+    times = ctxs[0].times
+    if on_start is not None:
+        n_members = len(setups)
+        on_start(
+            run.start_estimate(ens, carry, params, times, cfg, members=n_members, outdir=outdir)
+        )
     for b, ctx in enumerate(ctxs):
         run.write_output(ctx, 0, ens.sim, ensemble.member(carry, b))
-    times = ctxs[0].times
     try:
         for k in range(1, len(times)):
             target = float(np.asarray(times[k], dtype=dtype))

@@ -1,7 +1,8 @@
 """``jaxsph`` command line: a thin layer over :mod:`jaxsph.scenes`, :mod:`jaxsph.run` and
 :mod:`jaxsph.report` (docs/conventions.md, "Command line").
 
-    jaxsph run [SCENE|FILE.toml] [--set key=value ...] [--out DIR] [--restart DIR] [--quiet]
+    jaxsph run [SCENE|FILE.toml] [--preset NAME] [--set key=value ...] [--out DIR]
+               [--restart DIR] [--estimate] [--quiet]
     jaxsph scenes [NAME]
     jaxsph analyze DIR
     jaxsph --version
@@ -9,8 +10,13 @@
 Exit codes: 0 success; 2 bad arguments or bad input (one line naming the bad value); 1 a run
 stopped by a numerical failure (its one-line message; the last good snapshot is kept).
 
-Keys that no scene knows are refused before JAX is imported (:func:`precheck_keys`), so a typo
-is reported in a fraction of a second, with the closest known keys.
+Keys that no scene knows, and preset names that no scene has, are refused before JAX is
+imported (:func:`precheck_keys`), so a typo is reported in a fraction of a second, with the
+closest known names.
+
+A run with ``--preset`` (or ``--estimate``) prints one line after its set-up, before its first
+step: the memory estimate of its neighbour lists and state and the time to t_end extrapolated
+from steps timed at the start (:func:`jaxsph.run.start_estimate`, :func:`estimate_line`).
 """
 
 from __future__ import annotations
@@ -24,7 +30,7 @@ import warnings
 from pathlib import Path
 from typing import Any
 
-from jaxsph import __version__
+from jaxsph import __version__, presets
 from jaxsph.docs_reference import KEY_DOCS, unknown_key_message
 
 DEFAULT_SCENE = "default"
@@ -59,6 +65,12 @@ def build_parser() -> argparse.ArgumentParser:
     run = sub.add_parser("run", help="run a scene (default: the embedded 2D spinodal run)")
     run.add_argument("scene", nargs="?", help="scene name (see `jaxsph scenes`) or FILE.toml")
     run.add_argument(
+        "--preset",
+        metavar="NAME",
+        help="lay a named preset over the scene's defaults (--set keys still win); "
+        f"{', '.join(presets.preset_names())} ({presets.SUMMARIES['paper']})",
+    )
+    run.add_argument(
         "--set",
         dest="sets",
         action="append",
@@ -68,6 +80,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     run.add_argument("--out", help="output directory (default: runs/SCENE, numbered if taken)")
     run.add_argument("--restart", metavar="DIR", help="continue the run in DIR from its checkpoint")
+    run.add_argument(
+        "--estimate",
+        action="store_true",
+        help="print the memory and time estimate after the set-up (a preset run always does)",
+    )
     run.add_argument("--quiet", action="store_true", help="no progress line")
     scenes = sub.add_parser("scenes", help="list the built-in scenes, or one scene's keys")
     scenes.add_argument("name", nargs="?", help="a scene: list its keys, defaults and meanings")
@@ -110,15 +127,24 @@ def precheck_keys(args) -> None:
     """
     given = dict(parse_sets(args.sets))
     scene = args.scene
+    preset = args.preset
     if scene is not None and (scene.endswith(".toml") or Path(scene).is_file()):
-        given = {**read_toml(Path(scene)), **given}
-        given.pop("scene", None)
+        written = read_toml(Path(scene))
+        given = {**written, **given}
+        name = given.pop("scene", DEFAULT_SCENE)
+        preset = preset if preset is not None else given.pop("preset", None)
+        given.pop("preset", None)
         where = f"{scene}"
     else:
-        where = f"scene {scene or DEFAULT_SCENE}"
+        name = scene or DEFAULT_SCENE
+        where = f"scene {name}"
     for key, value in given.items():
         if key not in KEY_DOCS:
             raise UsageError(unknown_key_message(key, value, where, KEY_DOCS))
+    if preset is not None and (not isinstance(preset, str) or preset not in presets.PRESETS):
+        raise UsageError(
+            presets.unknown_preset_message(str(preset), str(name), presets.scene_presets(name))
+        )
 
 
 # ---------------------------------------------------------------------------------------------
@@ -126,28 +152,38 @@ def precheck_keys(args) -> None:
 
 
 def _cmd_scenes(args) -> int:
-    from jaxsph import docs_reference, scenes
+    from jaxsph import scenes
+    from jaxsph.scenes import resolve
 
     if args.name is not None:
         return _show_scene(scenes.get_scene(args.name))
     names = scenes.scene_names()
     width = max(len(n) for n in names)
-    print(f"{'scene':<{width}}  dim  {'N':>7}  {'t_end':>6}  summary")
+    print(f"{'scene':<{width}}  dim  {'N':>7}  {'n_ngb':>5}  {'t_end':>6}  summary")
     for name in names:
         scene = scenes.get_scene(name)
-        dim, n, t_end = docs_reference.scene_summary(scene)
-        print(f"{name:<{width}}  {dim:>2}D  {n:>7}  {t_end:>6g}  {scene.summary}")
+        p = resolve(scene, {})
+        dim, n, n_ngb, t_end = p["dim"], p["n"], p["n_ngb"], p["t_end"]
+        print(f"{name:<{width}}  {dim:>2}D  {n:>7}  {n_ngb:>5g}  {t_end:>6g}  {scene.summary}")
+    print("Defaults run on a laptop in minutes; --set dim=3 gives each scene's 3D defaults.")
+    for preset in presets.preset_names():
+        have = [n for n in names if preset in scenes.get_scene(n).presets]
+        print(f"--preset {preset}: {presets.SUMMARIES[preset]}; for {', '.join(have)}.")
     print("`jaxsph scenes NAME` lists a scene's keys; docs/configuration.md has them all.")
     return 0
 
 
 def _show_scene(scene) -> int:
-    """``jaxsph scenes NAME``: every key of one scene with its kind, default and meaning."""
+    """``jaxsph scenes NAME``: its sizes per dimension and preset, then every key with its
+    kind, default and meaning."""
     from jaxsph import docs_reference
 
-    dim, n, t_end = docs_reference.scene_summary(scene)
+    other = 3 if scene.default_dim == 2 else 2
     print(f"{scene.name}: {scene.summary}")
-    print(f"default: {dim}D, N = {n}, t_end = {t_end:g}; set a key with --set KEY=VALUE")
+    print(f"default: {docs_reference.scene_size(scene)}; set a key with --set KEY=VALUE")
+    print(f"--set dim={other}: {docs_reference.scene_size(scene, {'dim': other})}")
+    for preset in scene.presets:
+        print(f"--preset {preset}: {docs_reference.preset_size(scene, preset)}")
     rows = [("key", "kind", "default", "allowed", "meaning")]
     rows += docs_reference.scene_rows(scene)
     widths = [max(len(r[i]) for r in rows) for i in range(4)]
@@ -177,12 +213,15 @@ def _cmd_run(args) -> int:
     if args.restart is not None:
         results = _restart(args, overrides, progress)
     else:
-        name, params = _resolve(args.scene, overrides)
+        name, preset, params = _resolve(args.scene, overrides, args.preset)
         _enable_dtype(params["dtype"])
         out = Path(args.out) if args.out else _default_out(name)
-        _say(args.quiet, f"jaxsph: running {name} into {out}")
+        _say(args.quiet, f"jaxsph: running {name}{_preset_note(preset, params)} into {out}")
+        on_start = None
+        if args.estimate or (preset is not None and not args.quiet):
+            on_start = _print_estimate(progress)
         try:
-            results = run.run_scene(name, params, out, progress=progress)
+            results = run.run_scene(name, params, out, progress=progress, on_start=on_start)
         except run.OutputError as err:
             raise UsageError(str(err)) from None
         except OSError as err:
@@ -209,6 +248,13 @@ def _restart(args, overrides, progress):
     where = Path(args.restart)
     if args.scene is not None:
         raise UsageError(f"invalid SCENE = '{args.scene}' with --restart: allowed none")
+    if args.preset is not None:
+        raise UsageError(
+            f"invalid --preset {args.preset} with --restart: allowed none "
+            "(the parameters come from the checkpoint)"
+        )
+    if args.estimate:
+        raise UsageError("invalid --estimate with --restart: allowed only for a new run")
     if args.out is not None and Path(args.out).resolve() != where.resolve():
         raise UsageError(f"invalid --out = '{args.out}' with --restart: allowed only DIR itself")
     extra = sorted(set(overrides) - {"t_end"})
@@ -279,8 +325,9 @@ def read_toml(path: Path) -> dict[str, Any]:
     return data
 
 
-def _resolve(scene_arg: str | None, overrides: dict[str, str]):
-    """(scene name, resolved parameters) from the SCENE/FILE argument and --set overrides."""
+def _resolve(scene_arg: str | None, overrides: dict[str, str], preset: str | None = None):
+    """(scene name, preset, resolved parameters) from the SCENE/FILE argument, ``--preset``
+    (else a TOML file's ``preset``) and --set overrides."""
     from jaxsph import scenes
 
     values: dict[str, Any] = {}
@@ -290,10 +337,14 @@ def _resolve(scene_arg: str | None, overrides: dict[str, str]):
         name = values.pop("scene", DEFAULT_SCENE)
         if not isinstance(name, str):
             raise UsageError(f"invalid scene = {name!r} in {scene_arg}: allowed a scene name")
+        written = values.pop("preset", None)
+        if written is not None and not isinstance(written, str):
+            raise UsageError(f"invalid preset = {written!r} in {scene_arg}: allowed a preset name")
+        preset = preset if preset is not None else written
     elif scene_arg is not None:
         name = scene_arg
     scene = scenes.get_scene(name)
-    return name, scenes.resolve(scene, {**values, **overrides})
+    return name, preset, scenes.resolve(scene, {**values, **overrides}, preset=preset)
 
 
 def _enable_dtype(dtype: str) -> None:
@@ -322,6 +373,43 @@ def _default_out(scene: str) -> Path:
 
 # ---------------------------------------------------------------------------------------------
 # Output
+
+
+def _preset_note(preset: str | None, params: dict[str, Any]) -> str:
+    """`` (preset paper: 3D, N = 100000, n_ngb = 250, float32, compact_skin = none)`` or ''."""
+    if preset is None:
+        return ""
+    skin = params["compact_skin"]
+    return (
+        f" (preset {preset}: {params['dim']}D, N = {params['n']}, n_ngb = {params['n_ngb']:g}, "
+        f"{params['dtype']}, compact_skin = {'none' if skin is None else f'{skin:g}'})"
+    )
+
+
+def estimate_line(est) -> str:
+    """The one line a :class:`jaxsph.run.StartEstimate` is printed as."""
+    m, gb = est.memory, 1e9
+    who = "" if est.members == 1 else f" for {est.members} members at once"
+    where = "" if est.outdir is None else f" ({est.outdir})"
+    return (
+        f"jaxsph: estimate{where}: memory {m.bytes / gb:.3g} GB{who} of "
+        f"{est.available / gb:.3g} GB available (search {m.search / gb:.2g}, lists "
+        f"{m.lists / gb:.2g}, passes {m.passes / gb:.2g}, state {m.state / gb:.2g} GB); time "
+        f"{_duration(est.seconds)} to t_end = {est.t_end:g} ({est.steps:.4g} steps at dt = "
+        f"{est.dt:.3g}, {est.step_s:.3g} s each as timed over {est.probe_steps} steps after "
+        "the set-up; outputs not counted, longer if dt shrinks)"
+    )
+
+
+def _print_estimate(progress):
+    """An ``on_start`` that writes :func:`estimate_line` to stderr (on its own line)."""
+
+    def show(est) -> None:
+        if progress is not None:
+            progress.close()
+        print(estimate_line(est), file=sys.stderr, flush=True)
+
+    return show
 
 
 def _fail(message: str, code: int) -> int:

@@ -228,6 +228,27 @@ def scene_summary(scene) -> tuple[int, int, float]:
     return params["dim"], int(params["n"]), float(params["t_end"])
 
 
+def scene_size(scene, overrides=None, preset=None) -> str:
+    """``2D, N = 2000, n_ngb = 30, t_end = 5`` (and ``, 4 members`` for a sweep) of ``scene``
+    with ``overrides`` and ``preset`` (default: its plain default)."""
+    from jaxsph.scenes import resolve
+
+    p = resolve(scene, overrides or {}, preset=preset)
+    text = f"{p['dim']}D, N = {p['n']}, n_ngb = {p['n_ngb']:g}, t_end = {p['t_end']:g}"
+    if scene.members is not None:
+        text += f", {len(scene.members(p))} members"
+    return text
+
+
+def preset_size(scene, preset: str) -> str:
+    """:func:`scene_size` of ``preset`` plus its float type and compact skin."""
+    from jaxsph.scenes import resolve
+
+    p = resolve(scene, {}, preset=preset)
+    skin = _show(p["compact_skin"])
+    return f"{scene_size(scene, preset=preset)}, {p['dtype']}, compact_skin = {skin}"
+
+
 def _config_table() -> list[str]:
     import dataclasses
 
@@ -242,6 +263,32 @@ def _config_table() -> list[str]:
             f"| `{f.name}` | {kinds[f.name]} | {_show(f.default)} | {_cell(allowed)} | "
             f"{_cell(meaning)} |"
         )
+    return lines
+
+
+def _presets_section(scenes) -> list[str]:
+    """The "Presets" section: every preset's keys per scene."""
+    from jaxsph import presets
+
+    lines = [
+        "",
+        "## Presets",
+        "",
+        "A preset is a named set of keys laid over a scene's defaults, under the keys you set "
+        '(`jaxsph run SCENE --preset NAME [--set KEY=VALUE ...]`, `preset = "NAME"` in a TOML '
+        "file, `jaxsph.scene_parameters(SCENE, preset=NAME, ...)`; the dicts are in "
+        "`jaxsph.presets.PRESETS`). A run with a preset prints its memory and time estimate "
+        "after the set-up ([conventions.md](conventions.md#command-line)).",
+    ]
+    for name in presets.preset_names():
+        summary = presets.SUMMARIES[name]
+        lines += ["", f"### `{name}`", "", f"{summary[:1].upper()}{summary[1:]}.", ""]
+        lines += ["| scene | keys |", "|---|---|"]
+        for scene, keys in presets.PRESETS[name].items():
+            if scene not in scenes.scene_names():
+                continue
+            shown = ", ".join(f"`{k}={_show(v)}`" for k, v in keys.items())
+            lines.append(f"| `{scene}` | {shown} |")
     return lines
 
 
@@ -273,20 +320,30 @@ def configuration_markdown() -> str:
         "",
         *_config_table(),
         "",
+        *_presets_section(scenes),
+        "",
         "## Scenes",
         "",
         "Each scene's keys: its own keys first, then every `Config` field with the scene's "
         "default. Where the default depends on the dimension the table gives both "
-        "(`--set dim=3` selects the 3D column).",
+        "(`--set dim=3` selects the 3D column). Every scene's default runs on a laptop "
+        "(two CPU cores) in minutes; the paper's sizes are the `paper` preset.",
     ]
     for name in scenes.scene_names():
         scene = scenes.get_scene(name)
-        dim, n, t_end = scene_summary(scene)
+        other = 3 if scene.default_dim == 2 else 2
+        sizes = [
+            f"Default: {scene_size(scene)}",
+            f"`--set dim={other}`: {scene_size(scene, {'dim': other})}",
+        ]
+        sizes += [f"`--preset {p}`: {preset_size(scene, p)}" for p in scene.presets]
         lines += [
             "",
             f"### `{name}`",
             "",
-            f"{scene.summary}. Default: {dim}D, N = {n}, t_end = {t_end:g}.",
+            f"{scene.summary}.",
+            "",
+            *[f"- {line}." for line in sizes],
             "",
             "| key | kind | default | allowed | meaning |",
             "|---|---|---|---|---|",

@@ -30,8 +30,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxsph import __version__, report
-from jaxsph.config import ConfigError
+from jaxsph import __version__, host_loop, memory, report
+from jaxsph.config import Config, ConfigError
 from jaxsph.errors import SimulationError
 from jaxsph.io import (
     SeriesWriter,
@@ -57,6 +57,9 @@ SERIES_COLUMNS = (*REQUIRED_COLUMNS, "n_liq", "n_vap", "rho_max")
 #: Called after every output with (time, step, t_end).
 ProgressFn = Callable[[float, int, float], None]
 
+#: Steps timed after a run's set-up for its time estimate (:func:`start_estimate`).
+PROBE_STEPS = 10
+
 
 class OutputError(ValueError):
     """An output directory that cannot be used (already holds a run, or no run to restart)."""
@@ -71,6 +74,37 @@ class RunResult(NamedTuple):
     time: float
     wall_s: float
     outputs: int
+
+
+class StartEstimate(NamedTuple):
+    """What a run will cost, measured after its set-up, before its first step.
+
+    - ``memory``: the :class:`jaxsph.memory.Estimate` (neighbour search, lists, passes,
+      state) of the set-up's neighbour spec for ``members`` runs held at once; ``available``:
+      the bytes the memory guard allows (``memory_limit_gb``, else
+      :func:`jaxsph.memory.available_bytes`).
+    - ``seconds``: ``steps`` x ``step_s``, the extrapolated wall time of the steps to
+      ``t_end``. ``step_s``: wall seconds per step of ``probe_steps`` steps timed from the
+      start (after one step that compiles them); ``dt``: their mean time step; ``steps``:
+      (t_end - t) / dt. Outputs, neighbour-list growth and a time step that shrinks later
+      (a spinodal's after demixing) are not in it: read it as a lower bound.
+    - ``outdir``: the run's directory (a batched sweep's).
+    """
+
+    memory: memory.Estimate
+    available: int
+    seconds: float
+    step_s: float
+    dt: float
+    steps: float
+    probe_steps: int
+    t_end: float
+    members: int
+    outdir: Path | None
+
+
+#: Called once after a run's set-up with its :class:`StartEstimate`.
+StartFn = Callable[[StartEstimate], None]
 
 
 @dataclasses.dataclass
@@ -110,10 +144,13 @@ def run_scene(
     outdir,
     *,
     progress: ProgressFn | None = None,
+    on_start: StartFn | None = None,
 ) -> list[RunResult]:
     """Run the registered ``scene`` with resolved ``params`` (see ``scenes.resolve``) into
     ``outdir``; a sweep runs its members into subdirectories, one after another or, with
-    ``batched``, as one ensemble (:mod:`jaxsph.batched_run`).
+    ``batched``, as one ensemble (:mod:`jaxsph.batched_run`). ``on_start``: called with the
+    :class:`StartEstimate` of each run (of each member run one after another; once for a
+    batched sweep) after its set-up, before its first step.
 
     **Returns:** one :class:`RunResult` per run (one, or one per sweep member).
     """
@@ -121,7 +158,7 @@ def run_scene(
     outdir = Path(outdir)
     if spec.members is None:
         _refuse_existing(outdir)
-        return [_build_and_run(spec, dict(params), outdir, progress)]
+        return [_build_and_run(spec, dict(params), outdir, progress, on_start)]
     members = spec.members(dict(params))
     _refuse_existing(outdir)
     _write_json(
@@ -131,18 +168,18 @@ def run_scene(
     if params.get("batched"):
         from jaxsph.batched_run import run_members  # noqa: PLC0415 (engine import deferred)
 
-        results = run_members(scene, spec, members, outdir, progress)
+        results = run_members(scene, spec, members, outdir, progress, on_start)
     else:
-        results = [_build_and_run(spec, p, outdir / m, progress) for m, p in members]
+        results = [_build_and_run(spec, p, outdir / m, progress, on_start) for m, p in members]
     report.analyze_sweep(outdir)
     return results
 
 
-def _build_and_run(spec, params, outdir, progress) -> RunResult:
+def _build_and_run(spec, params, outdir, progress, on_start=None) -> RunResult:
     """Build the scene's start (the glass may be relaxed here) and run it; the wall time
     includes the build."""
     started = _time.perf_counter()
-    return run(spec.build(params), outdir, progress=progress, started=started)
+    return run(spec.build(params), outdir, progress=progress, started=started, on_start=on_start)
 
 
 def run(
@@ -151,15 +188,84 @@ def run(
     *,
     progress: ProgressFn | None = None,
     started: float | None = None,
+    on_start: StartFn | None = None,
 ) -> RunResult:
     """Run ``scene`` from t = 0 into a new output directory ``outdir``; ``started`` is the
-    ``time.perf_counter()`` the wall time counts from (default: now)."""
+    ``time.perf_counter()`` the wall time counts from (default: now); ``on_start`` is called
+    with the run's :class:`StartEstimate` after the set-up."""
     ctx = new_context(scene, outdir, progress, started)
     sim, carry = setup(
         scene.config, scene.pos, scene.mass, vel=scene.vel, u=scene.u, T=scene.T, dtype=ctx.dtype
     )
+    if on_start is not None:
+        engine = host_loop.SingleEngine(sim)
+        params = scene.config.params(ctx.dtype)
+        on_start(start_estimate(engine, carry, params, ctx.times, scene.config, outdir=outdir))
     write_output(ctx, 0, sim, carry)
     return _drive(ctx, sim, carry, 0)
+
+
+def start_estimate(
+    engine,
+    carry: Carry,
+    params,
+    times,
+    cfg: Config,
+    *,
+    members: int = 1,
+    outdir=None,
+    probe_steps: int = PROBE_STEPS,
+) -> StartEstimate:
+    """The :class:`StartEstimate` of a run about to start from ``carry`` with output
+    ``times`` (its first chunk, the one the run compiles, is timed on copies of the start and
+    discarded: the run itself starts from the same ``carry``).
+
+    ``engine``: a :class:`jaxsph.host_loop.SingleEngine` or a :class:`jaxsph.ensemble.Ensemble`
+    (then ``members`` is its size and ``params`` has leaves [members]).
+    """
+    state = carry.state
+    dtype = np.asarray(state.time).dtype
+    n = int(np.shape(state.pos)[-2])
+    est = memory.estimate(engine.spec, n, cfg.dim, np.dtype(dtype).itemsize, members)
+    limit = cfg.memory_limit_gb
+    available = int(limit * 1e9) if limit is not None else memory.available_bytes()
+    t0 = float(np.min(np.asarray(state.time)))
+    step0 = int(np.max(np.asarray(state.step)))
+    dt0 = float(np.min(np.asarray(state.dt)))
+    t_first = float(np.asarray(times[1], dtype=dtype))
+    dt_max = float(np.max(np.asarray(params.dt_max)))
+    chunk = engine.chunk_fn(host_loop.chunk_length(carry, t_first, dt_max))
+
+    def probe(k: float):
+        target = np.asarray(t0 + k * dt0, dtype)
+        before = _time.perf_counter()
+        out = jax.block_until_ready(chunk(carry, params, target))
+        wall = _time.perf_counter() - before
+        steps = int(np.max(np.asarray(out.state.step))) - step0
+        return wall, steps, float(np.min(np.asarray(out.state.time))) - t0
+
+    probe(0.5)  # one step: compiles the chunk
+    w_short, s_short, _ = probe(2.0)
+    w_long, s_long, reached = probe(2.0 + probe_steps)
+    if s_long > s_short and w_long > w_short:  # the call's fixed cost drops out
+        step_s = (w_long - w_short) / (s_long - s_short)
+    else:
+        step_s = w_long / max(s_long, 1)
+    dt = reached / s_long if s_long > 0 and reached > 0 else dt0
+    t_end = float(times[-1])
+    steps = max(t_end - t0, 0.0) / dt
+    return StartEstimate(
+        memory=est,
+        available=int(available),
+        seconds=steps * step_s,
+        step_s=step_s,
+        dt=dt,
+        steps=steps,
+        probe_steps=s_long,
+        t_end=t_end,
+        members=members,
+        outdir=None if outdir is None else Path(outdir),
+    )
 
 
 def series_columns(scene: str) -> tuple[str, ...]:
@@ -394,8 +500,10 @@ def write_run_info(outdir: Path, scene: str, params, *, status: str, result=None
 
 __all__ = [
     "CHECKPOINT_NAME",
+    "PROBE_STEPS",
     "OutputError",
     "RunResult",
+    "StartEstimate",
     "capacity",
     "output_times",
     "read_checkpoint_meta",
@@ -405,4 +513,5 @@ __all__ = [
     "run",
     "run_scene",
     "snapshot_parameters",
+    "start_estimate",
 ]

@@ -16,6 +16,7 @@ import jaxsph
 from jaxsph import scenes
 from jaxsph.cli import ProgressLine, build_parser, main, read_toml
 from jaxsph.io import list_snapshots, read_series, read_snapshot
+from jaxsph.memory import FIXED_BYTES
 from jaxsph.run import output_times
 
 from ._systems import set_args
@@ -52,27 +53,53 @@ def one_line_error(capsys) -> str:
 
 def test_scenes_prints_one_line_per_scene(capsys):
     assert main(["scenes"]) == 0
-    header, *lines, hint = capsys.readouterr().out.strip().splitlines()
-    assert header.split()[:4] == ["scene", "dim", "N", "t_end"]
-    assert "jaxsph scenes NAME" in hint
-    names = [line.split()[0] for line in lines]
-    assert names == scenes.scene_names() and names[0] == "default"
+    header, *lines = capsys.readouterr().out.strip().splitlines()
+    assert header.split()[:5] == ["scene", "dim", "N", "n_ngb", "t_end"]
+    names = scenes.scene_names()
+    lines, footer = lines[: len(names)], lines[len(names) :]
+    assert [line.split()[0] for line in lines] == names and names[0] == "default"
     built_in = ["collision", "conduction", "conduction-dynamic", "slab", "spinodal"]
     assert set(built_in + ["quench-sweep", "seed-sweep", "nucleation"]) <= set(names)
     assert "one after another" in lines[names.index("quench-sweep")]
-    # dimension, N and t_end of each scene's default
-    assert lines[names.index("default")].split()[1:4] == ["2D", "2000", "3"]
-    assert lines[names.index("slab")].split()[1:4] == ["2D", "3000", "4"]
+    # dimension, N, n_ngb and t_end of each scene's default: every one 2D, laptop-sized
+    row = {line.split()[0]: line.split()[1:5] for line in lines}
+    assert row["default"] == ["2D", "2000", "30", "3"]
+    assert row["spinodal"] == ["2D", "2000", "30", "5"]
+    assert row["quench-sweep"] == row["seed-sweep"] == ["2D", "2000", "30", "1.5"]
+    assert row["nucleation"] == ["2D", "2000", "30", "5"]
+    assert row["conduction"] == row["conduction-dynamic"] == ["2D", "4096", "40", "5"]
+    assert row["slab"] == ["2D", "3000", "30", "4"]
+    assert all(r[0] == "2D" and int(r[1]) <= 5000 for r in row.values())
+    assert "jaxsph scenes NAME" in footer[-1]
+    (paper,) = [line for line in footer if line.startswith("--preset paper:")]
+    assert "N = 1e5" in paper and "n_ngb = 250" in paper and "float32" in paper
+    assert "spinodal" in paper and "slab" not in paper
 
 
 def test_scenes_name_lists_every_key_with_kind_default_and_meaning(capsys):
     assert main(["scenes", "slab"]) == 0
     out = capsys.readouterr().out.splitlines()
-    assert out[0].startswith("slab: ") and "2D, N = 3000, t_end = 4" in out[1]
-    rows = {line.split()[0]: line for line in out[3:]}
+    assert out[0].startswith("slab: ") and "2D, N = 3000, n_ngb = 30, t_end = 4" in out[1]
+    assert out[2] == "--set dim=3: 3D, N = 6000, n_ngb = 60, t_end = 4"
+    assert out[3].split()[:2] == ["key", "kind"]
+    rows = {line.split()[0]: line for line in out[4:]}
     assert set(rows) == set(scenes.get_scene("slab").allowed_keys())
     assert rows["n"].split()[1:5] == ["int", "2D:", "3000,", "3D:"]
     assert "binodal" in rows["rho_liq"] and "thermal conductivity" in rows["kappa"]
+
+
+def test_scenes_name_shows_the_sizes_per_dimension_and_preset(capsys):
+    assert main(["scenes", "spinodal"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert out[1].startswith("default: 2D, N = 2000, n_ngb = 30, t_end = 5;")
+    assert out[2] == "--set dim=3: 3D, N = 8000, n_ngb = 60, t_end = 5"
+    assert out[3] == (
+        "--preset paper: 3D, N = 100000, n_ngb = 250, t_end = 20, float32, compact_skin = none"
+    )
+    assert main(["scenes", "quench-sweep"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert out[1].startswith("default: 2D, N = 2000, n_ngb = 30, t_end = 1.5, 4 members;")
+    assert out[3].startswith("--preset paper: 3D, N = 100000, n_ngb = 250, t_end = 20, 10 members")
 
 
 def test_scenes_name_refuses_an_unknown_scene(capsys):
@@ -103,18 +130,47 @@ def test_unknown_key_suggests_the_closest(args, closest, tmp_path, capsys):
     assert not (tmp_path / "o").exists()
 
 
-def test_an_unknown_key_is_refused_before_jax_is_imported(tmp_path):
+def test_an_unknown_key_or_preset_is_refused_before_jax_is_imported(tmp_path):
     program = (
         "import sys\n"
         "from jaxsph.cli import main\n"
         "rc = main(['run', 'spinodal', '--set', 'nosuchkey=1'])\n"
-        "print(rc, 'jax' in sys.modules)\n"
+        "rc2 = main(['run', 'spinodal', '--preset', 'nosuchpreset'])\n"
+        "print(rc, rc2, 'jax' in sys.modules)\n"
     )
     done = subprocess.run(
         [sys.executable, "-c", program], capture_output=True, text=True, timeout=120, cwd=tmp_path
     )
-    assert done.stdout.split() == ["2", "False"], done.stderr
+    assert done.stdout.split() == ["2", "2", "False"], done.stderr
     assert "unknown key 'nosuchkey'" in done.stderr
+    assert "unknown preset 'nosuchpreset' for scene spinodal: allowed paper" in done.stderr
+
+
+@pytest.mark.parametrize(
+    "args, words",
+    [
+        (["spinodal", "--preset", "papr"], ["unknown preset 'papr'", "did you mean paper?"]),
+        (["--preset", "Paper"], ["unknown preset 'Paper' for scene default", "allowed paper"]),
+        (["slab", "--preset", "paper"], ["unknown preset 'paper' for scene slab", "allowed none"]),
+    ],
+)
+def test_an_unknown_preset_exits_2_with_one_line(args, words, tmp_path, capsys):
+    assert main(["run", *args, "--out", str(tmp_path / "o")]) == 2
+    line = one_line_error(capsys)
+    assert line.startswith("jaxsph: error: unknown preset") and "Traceback" not in line
+    for word in words:
+        assert word in line, line
+    assert not (tmp_path / "o").exists()
+
+
+def test_a_preset_in_a_toml_file_is_checked_and_restart_refuses_one(tmp_path, capsys):
+    path = tmp_path / "run.toml"
+    path.write_text('scene = "spinodal"\npreset = "papers"\nn = 400\n')
+    assert main(["run", str(path), "--out", str(tmp_path / "o")]) == 2
+    assert "unknown preset 'papers' for scene spinodal: allowed paper" in one_line_error(capsys)
+    (tmp_path / "r").mkdir()
+    assert main(["run", "--restart", str(tmp_path / "r"), "--preset", "paper"]) == 2
+    assert "--preset paper with --restart" in one_line_error(capsys)
 
 
 @pytest.mark.parametrize("example", sorted(EXAMPLES.glob("*.toml")), ids=lambda p: p.stem)
@@ -227,6 +283,30 @@ def test_spinodal_outputs(spinodal_run):
     np.testing.assert_allclose(series["E_kin"][0], 0.0, atol=0)
     report = (spinodal_run / "report.md").read_text()
     assert "binodal at T0 = 0.75" in report and "| particles | 400 |" in report
+
+
+def test_estimate_line_comes_before_the_steps_and_leaves_the_run_unchanged(
+    spinodal_run, tmp_path, capsys
+):
+    out = tmp_path / "sd"
+    argv = ["run", "spinodal", *sets(T0=0.75), "--out", str(out), "--estimate"]
+    assert main(argv) == 0
+    err = capsys.readouterr().err.splitlines()
+    assert err[0] == f"jaxsph: running spinodal into {out}"
+    line = err[1]
+    assert line.startswith(f"jaxsph: estimate ({out}): memory ") and "GB available" in line
+    memory_gb = float(line.split("memory ")[1].split(" GB")[0])
+    fixed_gb = FIXED_BYTES / 1e9  # the guard's fixed part (compiling), plus MB for 400 particles
+    assert fixed_gb <= memory_gb < fixed_gb + 0.1
+    # 4e-3 at dt_max = 1e-3: 4 steps; the first chunk is 3 steps long (2e-3 / 1e-3, rounded up)
+    assert "to t_end = 0.004 (4 steps at dt = 0.001," in line and "over 3 steps" in line
+    assert err[2].startswith(f"jaxsph: done {out}: N = 400, t = 0.004, 4 steps")
+    # the timed steps ran on copies of the start: the run is the run without them, bitwise
+    for i in (1, 2):
+        a = read_snapshot(out / f"snapshot_000{i}.hdf5")
+        b = read_snapshot(spinodal_run / f"snapshot_000{i}.hdf5")
+        np.testing.assert_array_equal(a.pos, b.pos)
+        np.testing.assert_array_equal(a.u, b.u)
 
 
 def test_float32_run_lands_on_the_output_times(tmp_path):
