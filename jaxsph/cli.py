@@ -130,15 +130,17 @@ def precheck_keys(args) -> None:
     preset = args.preset
     if scene is not None and (scene.endswith(".toml") or Path(scene).is_file()):
         written = read_toml(Path(scene))
+        name = written.pop("scene", DEFAULT_SCENE)
+        from_file = written.pop("preset", None)
+        preset = preset if preset is not None else from_file
         given = {**written, **given}
-        name = given.pop("scene", DEFAULT_SCENE)
-        preset = preset if preset is not None else given.pop("preset", None)
-        given.pop("preset", None)
         where = f"{scene}"
     else:
         name = scene or DEFAULT_SCENE
         where = f"scene {name}"
     for key, value in given.items():
+        if key == "preset":
+            raise UsageError(f"invalid --set preset={value}: a preset is chosen with --preset NAME")
         if key not in KEY_DOCS:
             raise UsageError(unknown_key_message(key, value, where, KEY_DOCS))
     if preset is not None and (not isinstance(preset, str) or preset not in presets.PRESETS):

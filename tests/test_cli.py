@@ -152,12 +152,13 @@ def test_an_unknown_key_or_preset_is_refused_before_jax_is_imported(tmp_path):
         (["spinodal", "--preset", "papr"], ["unknown preset 'papr'", "did you mean paper?"]),
         (["--preset", "Paper"], ["unknown preset 'Paper' for scene default", "allowed paper"]),
         (["slab", "--preset", "paper"], ["unknown preset 'paper' for scene slab", "allowed none"]),
+        (["--set", "preset=paper"], ["invalid --set preset=paper", "--preset NAME"]),
     ],
 )
 def test_an_unknown_preset_exits_2_with_one_line(args, words, tmp_path, capsys):
     assert main(["run", *args, "--out", str(tmp_path / "o")]) == 2
     line = one_line_error(capsys)
-    assert line.startswith("jaxsph: error: unknown preset") and "Traceback" not in line
+    assert line.startswith("jaxsph: error: ") and "Traceback" not in line
     for word in words:
         assert word in line, line
     assert not (tmp_path / "o").exists()
@@ -307,6 +308,17 @@ def test_estimate_line_comes_before_the_steps_and_leaves_the_run_unchanged(
         b = read_snapshot(spinodal_run / f"snapshot_000{i}.hdf5")
         np.testing.assert_array_equal(a.pos, b.pos)
         np.testing.assert_array_equal(a.u, b.u)
+
+
+@pytest.mark.slow  # a batched sweep's compilation: minutes on two loaded cores
+def test_a_batched_sweep_prints_one_estimate_for_all_members(tmp_path, capsys):
+    out = tmp_path / "seeds"
+    argv = ["run", "seed-sweep", *sets(seeds="0,1", n=100), "--out", str(out), "--estimate"]
+    assert main(argv) == 0
+    lines = [x for x in capsys.readouterr().err.splitlines() if x.startswith("jaxsph: estimate")]
+    assert len(lines) == 1 and lines[0].startswith(f"jaxsph: estimate ({out}): memory ")
+    assert "GB for 2 members at once of" in lines[0] and "to t_end = 0.004 (4 steps" in lines[0]
+    assert [p.name for p in list_snapshots(out / "seed_1")][-1] == "snapshot_0002.hdf5"
 
 
 def test_float32_run_lands_on_the_output_times(tmp_path):
