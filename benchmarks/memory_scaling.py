@@ -9,6 +9,14 @@ search (a rebuild of both lists) in steps.
 
     python benchmarks/memory_scaling.py --dim 2 --n-ngb 30 --n 10000 100000 1000000
     python benchmarks/memory_scaling.py --dim 3 --n-ngb 64 --n 10000 100000 1000000
+    python benchmarks/memory_scaling.py --dim 2 --n 10000 100000 --set compact_skin=null
+
+``--set compact_skin=null``: one-level lists (filled by the search itself, the least memory).
+``--scene lattice``: a jittered cubic lattice at rho0 = 0.5, T = 0.8 set up directly (no glass
+to relax first), e.g. the paper's 3D configuration:
+
+    python benchmarks/memory_scaling.py --scene lattice --dim 3 --n-ngb 250 --n 103823 \
+        --steps 5 --set compact_skin=null --set dt_max=1e-4
 """
 
 from __future__ import annotations
@@ -35,7 +43,18 @@ args = json.loads(sys.argv[1])
 jax.jit(lambda x: x + 1)(jnp.ones(3)).block_until_ready()
 base = rss()
 t0 = time.perf_counter()
-sim, carry = jaxsph.setup_scene(args["scene"], **args["keys"])
+if args["scene"] == "lattice":  # a jittered cubic lattice at rho0 = 0.5, T = 0.8: no glass
+    from jaxsph.config import Config
+    from jaxsph.scenes.lattice import lattice
+
+    keys = dict(args["keys"])
+    dim, n_req = keys.pop("dim"), keys.pop("n")
+    keys.pop("dtype", None)
+    pos = lattice(round(n_req ** (1.0 / dim)), dim, jitter=0.1, seed=0)
+    cfg = Config(dim=dim, T0=0.8, thermostat=True, **keys)
+    sim, carry = jaxsph.integrate.setup(cfg, pos, 0.5 / len(pos), T=0.8, dtype=jnp.float32)
+else:
+    sim, carry = jaxsph.setup_scene(args["scene"], **args["keys"])
 jax.block_until_ready(carry)
 t_setup = time.perf_counter() - t0
 n = sim.n

@@ -11,7 +11,8 @@ A run's memory above the start-up is dominated by its neighbour machinery, sized
 - the state and its copies through a step (``STATE_FLOATS`` floats per particle).
 
 The parts are counted from the static sizes; their sum times ``PEAK_FACTOR`` plus
-``FIXED_BYTES`` is a fit to the measured peak resident memory above start-up (see
+``FIXED_BYTES`` (two-level lists; ``ONE_LEVEL_PEAK_FACTOR`` and ``ONE_LEVEL_FIXED_BYTES`` for
+one level) is a fit to the measured peak resident memory above start-up (see
 docs/performance.md, "Memory per particle", for the measurements and the ratios).
 :func:`guard` is called before every fresh allocation: set-up, growth after an overflow,
 restart, ensembles (``members`` at once) and the glass builder.
@@ -38,6 +39,12 @@ STATE_FLOATS = 160
 #: fit to 2D slabs of 1e4, 1e5 and 1e6 particles (N_ngb 30, float32; docs/performance.md).
 PEAK_FACTOR = 2.3
 FIXED_BYTES = 500_000_000
+#: The same fit for one-level lists (filled by the search, no packing): a 2D slab of 1e4
+#: particles (N_ngb 30) and the paper's 3D configuration (1e5, N_ngb 250), float32; a 2D slab of
+#: 1e5 is then within 5 % (docs/performance.md). The counted pass temporaries overstate a
+#: one-level run's, whose set-up holds no packing temporaries: a factor below 1.
+ONE_LEVEL_PEAK_FACTOR = 0.77
+ONE_LEVEL_FIXED_BYTES = 700_000_000
 
 _GB = 1e9
 
@@ -76,7 +83,12 @@ def estimate(spec, n: int, dim: int, itemsize: int, members: int = 1) -> Estimat
     state = n * STATE_FLOATS * itemsize
     # every member holds its own lists and state, and a rebuild under the ensemble's vmap
     # searches for all members at once; the compilation is shared
-    total = FIXED_BYTES + PEAK_FACTOR * members * (search + lists + passes + state)
+    fixed, factor = (
+        (FIXED_BYTES, PEAK_FACTOR)
+        if spec.two_level
+        else (ONE_LEVEL_FIXED_BYTES, ONE_LEVEL_PEAK_FACTOR)
+    )
+    total = fixed + factor * members * (search + lists + passes + state)
     return Estimate(int(total), n, members, search, lists, passes, state, itemsize)
 
 
