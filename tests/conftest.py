@@ -10,6 +10,21 @@ jax.config.update("jax_enable_x64", True)
 jax.config.update("jax_platforms", "cpu")
 
 
+@pytest.hookimpl(trylast=True)
+def pytest_configure(config):
+    """Compiled XLA programs are cached on disk, in pytest's cache (or in
+    ``$JAX_COMPILATION_CACHE_DIR`` where it is set, so that CI's notebook step reuses the
+    suite's programs). Most of the suite's time is XLA compiling the same few engines for
+    systems of the same shapes: with the cache each is compiled once per run, not once per
+    test. Set here, before collection compiles anything, because JAX reads the setting at its
+    first compile. Compiled programs in memory are still dropped after every module
+    (``_fresh_compilations``), which keeps the process below the kernel's limit of memory
+    mappings."""
+    if not os.environ.get("JAX_COMPILATION_CACHE_DIR"):
+        jax.config.update("jax_compilation_cache_dir", str(config.cache.mkdir("xla")))
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.2)
+
+
 @pytest.fixture
 def rng():
     """A seeded numpy generator, so every test is reproducible."""
@@ -27,12 +42,7 @@ def _fresh_compilations():
 
 @pytest.fixture(scope="session", autouse=True)
 def _caches(request):
-    """Glasses are cached across test sessions in pytest's cache. JAX's persistent
-    compilation cache is off: full runs that kept every executable segfaulted inside jaxlib
-    (compiling or writing the cache) once the process neared the kernel's limit of memory
-    mappings (see ``_fresh_compilations``); compiled programs stay cached in memory within a
-    test module."""
-    jax.config.update("jax_enable_compilation_cache", False)
+    """Glasses are cached across test sessions in pytest's cache."""
     old = os.environ.get("JAXSPH_CACHE_DIR")
     os.environ["JAXSPH_CACHE_DIR"] = str(request.config.cache.mkdir("jaxsph-glass"))
     yield

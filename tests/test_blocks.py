@@ -154,7 +154,11 @@ def test_passes_swept_in_pieces_equal_whole_blocks(two_phase, monkeypatch):
 
 
 @pytest.mark.parametrize(
-    "trouble", ["narrow", pytest.param("few-wide-rows", marks=pytest.mark.slow)]
+    "trouble",
+    [
+        pytest.param("narrow", marks=pytest.mark.slow),
+        pytest.param("few-wide-rows", marks=pytest.mark.slow),
+    ],
 )
 def test_too_small_blocks_are_redone_to_the_ample_run(trouble, two_phase):
     sim, carry = two_phase

@@ -90,6 +90,7 @@ def slab_runs():
     return out
 
 
+@pytest.mark.slow  # two slab runs, ~2 min
 def test_one_level_run_equals_the_two_level_run(slab_runs):
     (sim2, two), (sim1, one) = slab_runs[0.03], slab_runs[None]
     assert sim2.spec.two_level and not sim1.spec.two_level

@@ -79,7 +79,11 @@ def _missing(pairs, pos, support, box):
 
 @pytest.mark.parametrize(
     ("dim", "per_side", "lam"),
-    [(2, 20, 1.0), (2, 20, 1.5), (3, 9, 1.0)],
+    [
+        (2, 20, 1.0),
+        pytest.param(2, 20, 1.5, marks=pytest.mark.slow),
+        pytest.param(3, 9, 1.0, marks=pytest.mark.slow),
+    ],
     ids=["2d", "2d-coh", "3d"],
 )
 def test_run_lists_every_pair_after_rebuilds_and_re_compactions(dim, per_side, lam):

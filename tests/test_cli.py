@@ -192,6 +192,7 @@ def test_example_files_are_valid_as_written(example):
 
 
 @pytest.mark.parametrize("stem", ["spinodal_2d", "conduction_2d"])
+@pytest.mark.slow  # two full example runs, ~3 min
 def test_example_files_run(stem, tmp_path):
     """An example runs through ``jaxsph run FILE`` with the tiny size on top."""
     example, out = EXAMPLES / f"{stem}.toml", tmp_path / stem

@@ -32,7 +32,8 @@ def _static_run(thermostat, t_end=1.0, kappa=0.01, dt_max=5e-3):
     return s0, carry.state
 
 
-@pytest.mark.parametrize("thermostat", [False, pytest.param(True, marks=pytest.mark.slow)])
+@pytest.mark.parametrize("thermostat", [False, True])
+@pytest.mark.slow  # ~105 s
 def test_profile_matches_periodic_erf_solution(thermostat):
     s0, s = _static_run(thermostat)
     assert abs(float(s.time) - 1.0) < 1e-12
@@ -55,6 +56,7 @@ def test_profile_matches_periodic_erf_solution(thermostat):
     assert mae < 1e-3, mae
 
 
+@pytest.mark.slow  # ~60 s
 def test_stiff_conduction_is_limited_by_its_timestep_and_stays_exact():
     """κ = 10 (1000 times the paper's) to the same χ t as the paper's test at t = 1: the
     conduction-driven criteria (Δt ≤ η_c ρ k h² / κ, and η_u (u - u_min)/|du/dt| with du/dt

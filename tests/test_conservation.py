@@ -39,7 +39,9 @@ def _rates(cfg, carry, vel_amp, seed=3):
     return s, vel, r
 
 
-@pytest.mark.parametrize("dim,n_side,n_ngb", [(2, 24, 40), (3, 9, 50)])
+@pytest.mark.parametrize(
+    "dim,n_side,n_ngb", [(2, 24, 40), pytest.param(3, 9, 50, marks=pytest.mark.slow)]
+)
 def test_momentum_and_energy_are_conserved_pairwise(dim, n_side, n_ngb):
     cfg = Config(dim=dim, n_ngb=n_ngb)
     _, carry = setup_system(cfg, n_side, T=1.0, jitter=0.3)

@@ -72,6 +72,7 @@ def test_single_device_step_lowers_for_cuda(start):
     _check(export.export(jax.jit(sim.step), platforms=("cuda",))(carry, CFG.params(), t))
 
 
+@pytest.mark.slow  # a 4-device subprocess, ~2 min
 def test_sharded_ensemble_chunk_lowers_for_cuda(tmp_path):
     """The chunk of a 6-member ensemble padded to 8 and sharded over 4 forced host devices."""
     out = tmp_path / "sharded.mlir"

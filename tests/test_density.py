@@ -42,7 +42,7 @@ def _brute_force_density(pos, h, m, dim):
     return (m[None, :] * np.asarray(kernel.w(r, h[:, None], dim))).sum(1)
 
 
-@pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.parametrize("dim", [2, pytest.param(3, marks=pytest.mark.slow)])
 def test_h_solve_residual_and_density_against_all_pairs(dim):
     n_ngb = SIZES[dim][1]
     _, carry = _system(dim, 0.3)
@@ -56,7 +56,7 @@ def test_h_solve_residual_and_density_against_all_pairs(dim):
     np.testing.assert_allclose(np.asarray(s.rho), bf, rtol=1e-12)
 
 
-@pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.parametrize("dim", [2, pytest.param(3, marks=pytest.mark.slow)])
 def test_perfect_lattice_density(dim):
     _, carry = _system(dim, 0.0)
     rho = carry.state.rho

@@ -132,7 +132,9 @@ def _solve(cfg, sim, carry, pos, h0, linearised=False):
     )  # fmt: skip
 
 
-@pytest.mark.parametrize("dim", [pytest.param(1, marks=pytest.mark.slow), 2, 3])
+@pytest.mark.parametrize(
+    "dim", [pytest.param(1, marks=pytest.mark.slow), 2, pytest.param(3, marks=pytest.mark.slow)]
+)
 def test_pressure_force_is_minus_energy_gradient(dim):
     cfg_on, sim, carry = _system(dim)
     s = carry.state
@@ -165,7 +167,7 @@ def test_pressure_force_is_minus_energy_gradient(dim):
         assert errors["gadget4"] > 1e-2
 
 
-@pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.parametrize("dim", [2, pytest.param(3, marks=pytest.mark.slow)])
 def test_linearised_h_solve_force_error(dim):
     """The per-step solve (one summation at the continuity-predicted h plus one linearised
     Newton step; rho = N m / (V h^d), f from the summation at the predicted h) against -dU/dx
@@ -213,7 +215,7 @@ def _cohesive_energy_and_gradient(x, h, slope, C, mass, eps, eps_coh, box, n_ngb
     return jax.value_and_grad(energy)(x)
 
 
-@pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.parametrize("dim", [2, pytest.param(3, marks=pytest.mark.slow)])
 def test_cohesive_force_is_minus_energy_gradient(dim):
     """With cohesion_range = λ = 2 (jaxsph.cohesion) the force, the grad-h terms with the
     thermal pressure plus the long-range and zeta terms, is -dU/dx of the energy built here

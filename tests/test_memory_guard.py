@@ -103,6 +103,7 @@ def test_growth_allocation_is_checked(started):
         limited.fresh_neighbours(state)
 
 
+@pytest.mark.slow  # a run and a restart through the CLI, ~55 s
 def test_restart_is_checked(tmp_path, capsys):
     # a run written on a larger machine, restarted where memory_limit_gb is tiny (the
     # checkpoint's configuration edited as a smaller machine's settings would be)

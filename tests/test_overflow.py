@@ -47,6 +47,7 @@ def _static_starts():
     )
 
 
+@pytest.mark.slow  # ~55 s: two growth loops to their limit
 def test_max_grows_stops_both_paths_with_the_same_error():
     """``max_grows = 0``: the first overflow (at step 0, before any step is taken) stops the
     single run and the ensemble with NeighbourListError; one enlargement allowed, both finish

@@ -38,6 +38,7 @@ def test_defaults_compile_no_schedule_and_keep_params_finite():
 
 
 @pytest.mark.parametrize("tau_factor", [1.0, 0.5])
+@pytest.mark.slow  # ~75 s of compiles
 def test_tau_at_or_below_dt_is_the_scaling_thermostat(tau_factor):
     """λ² = 1 + min(Δt/τ_T, 1)(T0/T_bar - 1) equals T0/T_bar for τ_T ≤ Δt; a flowing, heating
     fluid (viscosity and conduction on) over 30 steps differs from the paper's thermostat only
@@ -139,6 +140,7 @@ def test_ramp_reaches_T0_at_tau_q(exponential):
     np.testing.assert_allclose(lag[10:], continuous[10:], rtol=1.5 * x)
 
 
+@pytest.mark.slow  # ~90 s
 def test_gradient_in_tau_q_and_tau_T_matches_central_differences():
     """d(∫ var ρ dt)/dτ_q and d(E_kin)/dτ_T of a 24-step quench of a flowing fluid (viscosity,
     conduction, linear ramp 1.3 -> 0.8, Berendsen τ_T = 4 Δt) by reverse mode against central

@@ -51,6 +51,7 @@ def local(tmp_path_factory, request):
 
 
 @pytest.mark.parametrize("case", ["dynamic4", "dynamic6", "overflow6"])
+@pytest.mark.slow  # 4 forced devices: a subprocess of six ensemble compiles, ~6 min
 def test_sharded_members_equal_their_unsharded_runs(local, case):
     """Sharded over every device (4) by default; 6 members are padded to 8, and the padding
     never shows; one compiled program per chunk length; every member took the same steps and
@@ -64,6 +65,7 @@ def test_sharded_members_equal_their_unsharded_runs(local, case):
     assert r["rebuilds_equal"] and len(set(r["steps"])) == 1 and r["steps"][0] > 0
 
 
+@pytest.mark.slow  # two jax.distributed processes, ~3 min
 def test_two_processes_equal_one_process(local, tmp_path):
     """Two processes with two forced devices each, joined by ``jax.distributed`` (gloo CPU
     collectives, coordinator on localhost): their 4-member ensemble, sharded over all 4
@@ -82,6 +84,7 @@ def test_two_processes_equal_one_process(local, tmp_path):
     assert got["pos"].shape[0] == 4
 
 
+@pytest.mark.slow  # a CLI sweep on 4 forced devices, ~4 min
 def test_batched_sweep_uses_every_local_device(tmp_path):
     """``jaxsph run ... batched=true`` on 4 forced host devices: by default the members are
     sharded over all 4 (2 members padded to 4), with ``devices=1`` they run unsharded; the

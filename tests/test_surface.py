@@ -45,7 +45,7 @@ def _volume_weighted_pressure(cfg, s):
     return float(jnp.sum(s.mass / s.rho * P)) / cfg.box**cfg.dim
 
 
-@pytest.mark.parametrize("lam", [1.0, 1.5])
+@pytest.mark.parametrize("lam", [1.0, pytest.param(1.5, marks=pytest.mark.slow)])
 def test_virial_of_a_uniform_fluid_at_rest_is_the_eos_pressure(lam):
     """Square lattice at rest: the pair virial gives P_N = P_T = P isotropically. The trace
     identity f_i sum_j m_j r dW/dr = -d rho_i (Eq. 7) makes tr(Pi)/d the volume-weighted EOS
@@ -67,7 +67,7 @@ def test_virial_of_a_uniform_fluid_at_rest_is_the_eos_pressure(lam):
     assert mechanical_tension(Pi, cfg.box) == pytest.approx(0.0, abs=1e-12 * abs(P))
 
 
-@pytest.mark.parametrize("lam", [1.0, 1.5])
+@pytest.mark.parametrize("lam", [1.0, pytest.param(1.5, marks=pytest.mark.slow)])
 def test_stress_pass_is_the_integrated_momentum_equation(lam):
     """Jittered lattice with random flow (viscosity on): the pair forces the stress is built
     from give the engine's accelerations (the rates at t = 0) to rounding, and at rest the
@@ -86,6 +86,7 @@ def test_stress_pass_is_the_integrated_momentum_equation(lam):
     assert abs(Pi[0, 1]) > 1e-6 * abs(P)
 
 
+@pytest.mark.slow  # ~70 s
 def test_stress_profile_integrates_to_the_box_tensor():
     """sum over bins of (P_N - P_T) dx = L (Pi_xx - Pi_yy) (the particle stresses are just
     binned): to rounding, for a slab start whose interfaces make P_N - P_T nonzero."""
