@@ -32,14 +32,13 @@ pieces) is fusion across pieces and noise.
 from __future__ import annotations
 
 import argparse
-import os
 import statistics
-import sys
 import time
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import step_setup as st
 
 #: steps of the control-flow chunk (its time is divided by this)
 NULL_STEPS = 20
@@ -69,7 +68,7 @@ def step_inputs(sim, carry, params):
     """The quantities the step feeds its pieces, computed as :func:`make_dynamic_step` does."""
     from jaxsph import eos
     from jaxsph.density import solve_h
-    from jaxsph.step import _predicted_temperature
+    from jaxsph.step import predicted_temperature
 
     cfg, spec = sim.cfg, sim.spec
 
@@ -90,7 +89,7 @@ def step_inputs(sim, carry, params):
             pos, s.mass, h_guess, carry.nbrs.hydro, cfg.box, params.n_ngb, cfg, h_cap,
             cfg.h_iters, cfg.h_extra_iters, linearised=cfg.h_linearised,
         )  # fmt: skip
-        T = _predicted_temperature(u_pred, s._replace(rho=dens.rho), params, cfg)
+        T = predicted_temperature(u_pred, s._replace(rho=dens.rho), params, cfg)
         P = eos.pressure(dens.rho, T, params.a, params.b, params.k_B)
         c = eos.sound_speed(dens.rho, T, params.a, params.b, params.k_B)
         return dict(
@@ -132,7 +131,7 @@ def piece_fns(sim, carry, params, which=None) -> dict:
     from jaxsph import eos, forces
     from jaxsph import step as stepmod
     from jaxsph.cell_search import search
-    from jaxsph.density import _evaluate, solve_h
+    from jaxsph.density import density_sums, solve_h
     from jaxsph.scan import make_chunk
 
     cfg, spec, builder = sim.cfg, sim.spec, sim.builder
@@ -177,7 +176,7 @@ def piece_fns(sim, carry, params, which=None) -> dict:
     add("density", density, x["pos"], s.mass, x["h_guess"], pairs, x["h_cap"])
     add(
         "density_sum",
-        lambda h, p, m, prs: _evaluate(h, p, m, params.n_ngb, prs, box, cfg),
+        lambda h, p, m, prs: density_sums(h, p, m, params.n_ngb, prs, box, cfg),
         x["h_guess"],
         x["pos"],
         s.mass,
@@ -185,7 +184,7 @@ def piece_fns(sim, carry, params, which=None) -> dict:
     )
 
     def eos_piece(u_pred, rho):
-        T = stepmod._predicted_temperature(u_pred, s._replace(rho=rho), params, cfg)
+        T = stepmod.predicted_temperature(u_pred, s._replace(rho=rho), params, cfg)
         return (
             eos.pressure(rho, T, params.a, params.b, params.k_B),
             eos.sound_speed(rho, T, params.a, params.b, params.k_B),
@@ -209,8 +208,8 @@ def piece_fns(sim, carry, params, which=None) -> dict:
         )
 
     def finish(new_state, residual):  # the commit's lax.cond is in "remainder"
-        new, dt_i = stepmod._finish(new_state, residual, params, cfg)
-        code, bad = stepmod._failure(new, residual, dt_i, params, cfg)
+        new, dt_i = stepmod.finish_step(new_state, residual, params, cfg)
+        code, bad = stepmod.failure_checks(new, residual, dt_i, params, cfg)
         return new, code, bad
 
     new_state = s._replace(pos=x["pos"], h=d.h, rho=d.rho, f=d.f, time=s.time + s.dt)
@@ -222,7 +221,7 @@ def piece_fns(sim, carry, params, which=None) -> dict:
         nbrs = builder.update(c.nbrs, c.nbrs.ref_pos, c.nbrs.h_ref)
         new = c.state._replace(time=c.state.time + c.state.dt, step=c.state.step + 1)
         zero = jnp.zeros((), jnp.int32)
-        return stepmod._commit(c, new, nbrs, zero, jnp.zeros(new.u.shape, bool))
+        return stepmod.commit_step(c, new, nbrs, zero, jnp.zeros(new.u.shape, bool))
 
     null = make_chunk(null_step, NULL_STEPS)
     add("control_flow", lambda c: null(c, params, jnp.asarray(1e9, c.state.time.dtype)), carry)
@@ -254,8 +253,6 @@ def breakdown(sim, carry, params, *, repeat=20, compiled=None, steps=10, chunk_s
     The step is timed as a compiled chunk of ``steps`` steps from ``carry``, in the same
     rounds as the pieces; the rebuild rate is that chunk's (pass ``rebuild_rate`` measured
     over a longer run to :func:`rows_of` instead where it matters)."""
-    import step_throughput as st
-
     if compiled is None:
         compiled = st.compile_chunk(sim, carry, params, steps)[0]
     far = jnp.asarray(1e9, carry.state.time.dtype)
@@ -347,11 +344,8 @@ def main(argv=None):
     ap.add_argument("--repeat", type=int, default=20)
     ap.add_argument("--trace", default=None, help="write a jax.profiler trace of one chunk here")
     args = ap.parse_args(argv)
-    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
     if args.dtype == "float64":
         jax.config.update("jax_enable_x64", True)
-    import step_throughput as st
-
     dtype = jnp.float32 if args.dtype == "float32" else jnp.float64
     n_ngb = args.n_ngb or st.DEFAULT_NGB[args.dim]
     cfg, sim, carry, params, _ = st.build(args.n_side, args.dim, dtype, n_ngb, args.blocks)

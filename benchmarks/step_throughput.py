@@ -33,73 +33,8 @@ import time
 
 import jax
 import jax.numpy as jnp
-import numpy as np
-
-#: default N_ngb per dimension (3D: the issue's case; 2D: the paper's 2D runs use 30-48)
-DEFAULT_NGB = {2: 30.0, 3: 64.0}
-
-
-def build(n_side: int, dim: int, dtype, n_ngb: float, blocks: int = 3, **cfg_changes):
-    """(cfg, sim, carry, params, setup seconds) of the spinodal lattice start."""
-    from jaxsph import integrate
-    from jaxsph.config import Config
-    from jaxsph.scenes.lattice import lattice
-
-    pos = lattice(n_side, dim, jitter=0.1, seed=0)
-    n = len(pos)
-    cfg = Config(
-        dim=dim, n_ngb=n_ngb, T0=0.8, thermostat=True, neighbour_blocks=blocks, **cfg_changes
-    )
-    t0 = time.perf_counter()
-    sim, carry = integrate.setup(cfg, pos, 0.5 / n, T=0.8, dtype=dtype)
-    jax.block_until_ready(carry.state.pos)
-    return cfg, sim, carry, cfg.params(dtype), time.perf_counter() - t0
-
-
-def compile_chunk(sim, carry, params, steps: int):
-    """(compiled chunk of ``steps`` steps, lower s, compile s) through jax's AOT API."""
-    far = jnp.asarray(1e9, carry.state.time.dtype)
-    t0 = time.perf_counter()
-    lowered = sim.chunk_fn(steps).lower(carry, params, far)
-    t1 = time.perf_counter()
-    compiled = lowered.compile()
-    return compiled, t1 - t0, time.perf_counter() - t1
-
-
-def run_chunk(compiled, carry, params):
-    """(carry after the chunk, wall seconds)."""
-    far = jnp.asarray(1e9, carry.state.time.dtype)
-    t0 = time.perf_counter()
-    out = compiled(carry, params, far)
-    jax.block_until_ready(out)
-    return out, time.perf_counter() - t0
-
-
-def pair_statistics(sim, carry) -> dict:
-    """Listed slots, listed pairs and real pairs of the current list, per particle.
-
-    Real pairs: i != j with r_ij < max(h_i, h_j) (what the force pass needs); density pairs:
-    r_ij < h_i (the gather of Eq. 5). Slots per real pair is the issue's storage measure."""
-    s, nbrs, box = carry.state, carry.nbrs, sim.cfg.box
-    idx, mask = (np.asarray(a) for a in nbrs.pairs.padded())
-    pos, h = np.asarray(s.pos, np.float64), np.asarray(s.h, np.float64)
-    n = len(pos)
-    d = pos[:, None, :] - pos[idx]
-    d -= box * np.round(d / box)
-    r = np.sqrt(np.sum(d * d, axis=2))
-    real = mask & (r < np.maximum(h[:, None], h[idx]))
-    dens = mask & (r < h[:, None])
-    slots = sim.spec.slots(n)
-    return {
-        "n": n,
-        "layout": " + ".join(f"{r}x{k}" for r, k in sim.spec.layout(n)),
-        "slots_pp": slots / n,
-        "listed_pp": float(mask.sum()) / n,
-        "real_pp": float(real.sum()) / n,
-        "density_pp": float(dens.sum()) / n,
-        "slots_per_real": slots / max(1.0, float(real.sum())),
-        "listed_per_real": float(mask.sum()) / max(1.0, float(real.sum())),
-    }
+import profile_step
+from step_setup import DEFAULT_NGB, build, compile_chunk, pair_statistics, run_chunk
 
 
 def peak_memory(compiled=None) -> dict:
@@ -122,8 +57,6 @@ def peak_memory(compiled=None) -> dict:
 def pass_rates(sim, carry, params, repeat: int = 10) -> dict:
     """Pair interactions/s of the density summation and of the force pass, each timed alone
     (best of ``repeat``; :func:`profile_step.time_pieces` does the full breakdown)."""
-    import profile_step
-
     pieces = profile_step.time_pieces(sim, carry, params, repeat=repeat, which=("density", "force"))
     st = pair_statistics(sim, carry)
     n = st["n"]
@@ -190,8 +123,6 @@ def measure(args) -> dict:
         r.update(pass_rates(sim, out, params))
     r.update(peak_memory(compiled))
     if args.breakdown:
-        import profile_step
-
         r["breakdown"] = profile_step.breakdown(sim, out, params, repeat=args.repeat)
     return r
 
@@ -237,8 +168,6 @@ def print_single(r: dict) -> None:
     if not r["clean"]:
         print("warning: the timed chunk did not run cleanly (status or neighbour trouble)")
     if "breakdown" in r:
-        import profile_step
-
         profile_step.print_breakdown(r["breakdown"])
 
 
@@ -339,7 +268,6 @@ def main(argv=None):
         "--point-budget", type=float, default=120.0, help="stop growing N past a point this slow"
     )
     args = ap.parse_args(argv)
-    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))  # profile_step
     if args.scan:
         scan(args)
         return

@@ -19,13 +19,12 @@ import jax
 import numpy as np
 
 from jaxsph import ensemble, run
-from jaxsph.config import ConfigError
+from jaxsph.config import MEMBER_FIELDS, ConfigError
 from jaxsph.errors import SimulationError
 from jaxsph.scenes.registry import Scene
 
 #: Config fields that may differ between batched members (they are step parameters, not
 #: structure); the rest must agree.
-_PARAM_FIELDS = ("kappa", "alpha", "a", "b", "k_B", "T0", "n_ngb")
 
 
 def run_members(
@@ -59,7 +58,7 @@ def run_members(
         dtype=dtype,
         devices=local_devices(cfg.devices),
     )
-    values = {k: [getattr(s.config, k) for s in setups] for k in _PARAM_FIELDS}
+    values = {k: [getattr(s.config, k) for s in setups] for k in MEMBER_FIELDS}
     params = ensemble.ensemble_params(cfg, len(setups), dtype, **values)
     times = ctxs[0].times
     if on_start is not None:
@@ -95,10 +94,10 @@ def local_devices(count: int = 0) -> tuple:
 
 def _common_config(setups):
     """The members' shared structural configuration (the first member's), refusing members
-    whose compiled steps would differ (other than in :data:`_PARAM_FIELDS`)."""
+    whose compiled steps would differ (other than in :data:`jaxsph.config.MEMBER_FIELDS`)."""
     ref = setups[0]
     for s in setups[1:]:
-        same = s.config.replace(**{k: getattr(ref.config, k) for k in _PARAM_FIELDS})
+        same = s.config.replace(**{k: getattr(ref.config, k) for k in MEMBER_FIELDS})
         structure = (same, s.pos.shape, s.t_end, s.out_every, s.dtype, s.T is None)
         if structure != (
             ref.config,
@@ -110,7 +109,7 @@ def _common_config(setups):
         ):
             raise ConfigError(
                 "invalid batched=true: the members differ in more than "
-                f"{', '.join(_PARAM_FIELDS)} (or seed); run them with batched=false"
+                f"{', '.join(MEMBER_FIELDS)} (or seed); run them with batched=false"
             )
         if s.config.use_conduction != ref.config.use_conduction or (
             s.config.use_viscosity != ref.config.use_viscosity

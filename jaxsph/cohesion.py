@@ -157,7 +157,7 @@ def force_eos(rho, T, params):
     return P, eos.thermal_sound_speed(rho, T, params.b, params.k_B)
 
 
-def refresh_eos(state, params):
+def cohesive_eos(state, params):
     """T = (u + a rho_bar) / k, the reported P = P_th - a rho_bar^2 and c = c_th."""
     rho_bar = state.rho_coh
     T = eos.temperature(state.u, rho_bar, params.a, params.k_B)

@@ -8,10 +8,11 @@ is passed to the step so that ``jax.grad`` can differentiate with respect to the
 from __future__ import annotations
 
 import dataclasses
-import math
 from typing import NamedTuple
 
 import jax.numpy as jnp
+
+from .kernel import nominal_h
 
 
 class ConfigError(ValueError):
@@ -40,6 +41,12 @@ class Params(NamedTuple):
     thermostat_tau: jnp.ndarray
     quench_from: jnp.ndarray
     quench_time: jnp.ndarray
+
+
+#: The :class:`Params` whose values members of one compiled ensemble may differ in: every
+#: field but ``thermostat_tau`` and ``quench_from``, whose ``None`` in :class:`Config` also
+#: compiles their term out (a sweep over them runs one program per on/off state).
+MEMBER_FIELDS = tuple(k for k in Params._fields if k not in ("thermostat_tau", "quench_from"))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -177,6 +184,19 @@ class Config:
         return self.conduction and float(self.kappa) != 0.0
 
     @property
+    def support_reach(self) -> float:
+        """The widest kernel support in units of h: ``cohesion_range`` with the option, else 1."""
+        return max(1.0, float(self.cohesion_range))
+
+    def support_too_wide(self, h):
+        """True where the widest support (``support_reach`` h) reaches half the box, where the
+        minimum image sees only one image of a pair and pairs would be missed. ``h``: a float
+        or an array. The one definition of that limit: :meth:`validate` applies it to the
+        nominal h, the set-up to the start's h and every step to the step's h
+        (``errors.SUPPORT``)."""
+        return self.support_reach * h >= 0.5 * self.box
+
+    @property
     def use_cohesion(self) -> bool:
         """Static: is the long-range cohesion pass compiled (λ = ``cohesion_range`` > 1)."""
         return float(self.cohesion_range) != 1.0
@@ -212,14 +232,21 @@ class Config:
             # 1D lists are searched over all pairs ([n, n] arrays; jax-md cells are 2D/3D)
             _check(self.dim > 1 or n <= 20000, "n", n, "<= 20000 in dim = 1 (all-pairs search)")
             _check(self.n_ngb < n, "n_ngb", self.n_ngb, f"< the particle count n = {n}")
-            # the cohesion pass's support λ h (nominal h) must stay below box / 2 (minimum image)
-            ball = {1: 2.0, 2: math.pi, 3: 4.0 * math.pi / 3.0}.get(self.dim, 1.0)
-            h = (self.n_ngb * self.box**self.dim / (ball * n)) ** (1.0 / self.dim)
+            # the widest support at the nominal h must stay below box / 2 (minimum image)
+            h = nominal_h(n / self.box**self.dim, 1.0, self.n_ngb, self.dim)
+            if self.support_too_wide(h) and self.use_cohesion:
+                _check(
+                    False,
+                    "cohesion_range",
+                    self.cohesion_range,
+                    f"< box / (2 h) = {0.5 * self.box / h:.3g} at n = {n} (minimum image)",
+                )
             _check(
-                self.cohesion_range * h < 0.5 * self.box or self.cohesion_range <= 1,
-                "cohesion_range",
-                self.cohesion_range,
-                f"< box / (2 h) = {0.5 * self.box / h:.3g} at n = {n} (minimum image)",
+                not self.support_too_wide(h),
+                "n_ngb",
+                self.n_ngb,
+                f"< {self.n_ngb * (self.box / (2 * h)) ** self.dim:.4g} for n = {n} in dim "
+                f"{self.dim} (the kernel support must be under half the box)",
             )
         _check(self.kappa >= 0, "kappa", self.kappa, ">= 0")
         _check(self.alpha >= 0, "alpha", self.alpha, ">= 0")

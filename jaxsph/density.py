@@ -114,7 +114,7 @@ def solve_h(
     sg = jax.lax.stop_gradient
 
     def evaluate_at(h, x, m, n):
-        return _evaluate(h, x, m, n, pairs, box, cfg)
+        return density_sums(h, x, m, n, pairs, box, cfg)
 
     def target(m, n):
         return n * jnp.mean(m) / kernel.volume_factor(dim)
@@ -165,7 +165,7 @@ def solve_h(
     return cond(ok, fast, lambda _: full(h1), None)
 
 
-def _evaluate(h, pos, mass, n_ngb, pairs: PairList, box, cfg):
+def density_sums(h, pos, mass, n_ngb, pairs: PairList, box, cfg):
     """(rho, exact d rho/dh for Newton, d rho/dh for f: exact unless Gadget-4's is asked),
     summed block by block over ``pairs`` at smoothing lengths ``h``."""
     dim = pos.shape[1]
@@ -197,7 +197,7 @@ def _at_root_jvp(cfg, primals, tangents):
     dim = pos.shape[1]
 
     def at(hh, x, m, n):
-        return _evaluate(hh, x, m, n, pairs, box, cfg)
+        return density_sums(hh, x, m, n, pairs, box, cfg)
 
     out, tangent_of = jax.linearize(at, h, pos, mass, n_ngb)  # one summation, two tangents
     d_at_fixed_h = tangent_of(jnp.zeros_like(h), dpos, dmass, dn)
@@ -208,6 +208,4 @@ def _at_root_jvp(cfg, primals, tangents):
     return (h, *out), (dh, *dout)
 
 
-def nominal_h(rho, mass, n_ngb, dim):
-    """h from the fixed-kernel-mass condition at density ``rho`` (docs/equations.md §3)."""
-    return (n_ngb * mass / (kernel.volume_factor(dim) * rho)) ** (1.0 / dim)
+nominal_h = kernel.nominal_h  # h from the fixed-kernel-mass condition, for the callers here

@@ -92,6 +92,12 @@ class Ensemble:
             self._chunks[key] = jax.jit(chunk)
         return self._chunks[key]
 
+    @property
+    def chunk_programs(self) -> dict:
+        """The chunk programs made so far, by their number of steps (see
+        :meth:`chunk_program`); a sweep of one shape needs one compiled program each."""
+        return {key[1]: p for key, p in self._chunks.items() if key[0] == "program"}
+
     def chunk_fn(self, n_steps: int):
         """The ensemble chunk of ``n_steps`` steps (compiled once per length) on host-side
         batched carries [size]: pads, shards, runs :meth:`chunk_program` and returns the real

@@ -90,3 +90,11 @@ def w_and_dw_dh(r, h, dim: int):
 def volume_factor(dim: int) -> float:
     """Volume of the unit d-ball: 2, pi, 4 pi / 3 (used by the fixed-kernel-mass condition)."""
     return {1: 2.0, 2: math.pi, 3: 4.0 * math.pi / 3.0}[dim]
+
+
+def nominal_h(rho, mass, n_ngb, dim):
+    """The support radius h holding ``n_ngb`` neighbours at density ``rho``: the
+    fixed-kernel-mass condition V_d h^d rho = n_ngb m (docs/equations.md §3). Plain
+    arithmetic, so floats, numpy and JAX arrays all work; ``nominal_h(n / L^d, 1, n_ngb, d)``
+    is the h of ``n`` particles filling a box of side L."""
+    return (n_ngb * mass / (volume_factor(dim) * rho)) ** (1.0 / dim)

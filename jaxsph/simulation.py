@@ -16,7 +16,7 @@ from .config import Config, ConfigError, Params
 from .memory import guard_search
 from .neighbours import NeighbourBuilder, Neighbours, NeighbourSpec
 from .scan import make_chunk
-from .sizing import grown_spec, initial_density, support_estimate, widened_spec
+from .sizing import grown_spec, initial_density, widened_spec
 from .state import State
 from .step import (
     Carry,
@@ -76,9 +76,8 @@ def _check_support(cfg: Config, h) -> None:
     """One-line ConfigError when a start's widest kernel support (λ h with the cohesion
     option) reaches half the box: the minimum image would miss pairs there. During a run the
     same limit stops the run (``errors.SUPPORT``)."""
-    lam = float(cfg.cohesion_range)
-    widest = lam * float(jnp.max(h))
-    if widest >= 0.5 * cfg.box:
+    widest = cfg.support_reach * float(jnp.max(h))
+    if cfg.support_too_wide(float(jnp.max(h))):
         name = "cohesion_range h" if cfg.use_cohesion else "h"
         fix = (
             ", a smaller n_ngb or a smaller cohesion_range"
@@ -105,12 +104,7 @@ def setup(cfg: Config, pos, mass, *, vel=None, u=None, T=None, ids=None, dtype=N
     n, dim = pos.shape
     if dim != cfg.dim:
         raise ConfigError(f"invalid pos: {dim}-dimensional positions for dim = {cfg.dim}")
-    cfg.validate(n)
-    if cfg.box < 2.0 * support_estimate(cfg, n):
-        raise ConfigError(
-            f"invalid box = {cfg.box}: smaller than two support radii "
-            f"(2 h = {2 * support_estimate(cfg, n):.3g}); use more particles or fewer n_ngb"
-        )
+    cfg.validate(n)  # the nominal support is under half the box
     params = cfg.params(dtype)
     mass = jnp.broadcast_to(jnp.asarray(mass, dtype), (n,))
     spec, nbrs, dens = initial_density(cfg, pos, mass, params)

@@ -19,7 +19,6 @@ from .cell_fill import fill_overflow, list_counts
 from .cell_search import CHUNK_CANDIDATES, FILL_CANDIDATES, grown_grid, plan_grid, search
 from .config import Config, ConfigError, Params
 from .density import h_tolerance, nominal_h, solve_h
-from .kernel import volume_factor
 from .memory import guard_search
 from .neighbours import NeighbourBuilder, Neighbours, NeighbourSpec, plan_blocks, row_counts
 from .state import State
@@ -212,11 +211,6 @@ def _with_compact_skin(cfg: Config, spec: NeighbourSpec, h) -> NeighbourSpec:
     scale = float(cfg.cohesion_range) ** cfg.dim
     compact = cfg.compact_skin * scale * float(np.mean(np.asarray(h)))
     return dataclasses.replace(spec, compact_skin=compact, skin=max(spec.skin, 2.0 * compact))
-
-
-def support_estimate(cfg: Config, n: int) -> float:
-    """The nominal support radius h of ``n`` particles filling the box."""
-    return (cfg.n_ngb * cfg.box**cfg.dim / (volume_factor(cfg.dim) * n)) ** (1.0 / cfg.dim)
 
 
 def grown_spec(cfg: Config, spec: NeighbourSpec, nbrs: Neighbours, state: State) -> NeighbourSpec:

@@ -46,17 +46,19 @@ class Carry(NamedTuple):
 
 def refresh_eos(state: State, params: Params) -> State:
     """T, P, c from the current u and rho (paper Eqs. 11, 12); with the cohesion option (a
-    state holding ``rho_coh``) those of :func:`jaxsph.cohesion.refresh_eos`."""
+    state holding ``rho_coh``) those of :func:`jaxsph.cohesion.cohesive_eos`."""
     if state.rho_coh is not None:
-        return cohesion.refresh_eos(state, params)
+        return cohesion.cohesive_eos(state, params)
     T = eos.temperature(state.u, state.rho, params.a, params.k_B)
     P = eos.pressure(state.rho, T, params.a, params.b, params.k_B)
     c = eos.sound_speed(state.rho, T, params.a, params.b, params.k_B)
     return state._replace(T=T, P=P, c=c)
 
 
-def _failure(state: State, residual, dt_i, params: Params, cfg: Config):
-    """(code, bad-particle mask) of the checks of a freshly computed state."""
+def failure_checks(state: State, residual, dt_i, params: Params, cfg: Config):
+    """(code, bad-particle mask) of the checks of a freshly computed state: NaN/Inf, ρ ≥ 1/b,
+    T ≤ 0, an unconverged h solve, Δt below Δt_min, a support reaching L/2 and, with fixed
+    steps, a forced Δt; ``code`` ORs the :mod:`jaxsph.errors` codes that fired."""
     finite = (
         jnp.all(jnp.isfinite(state.pos), axis=1)
         & jnp.all(jnp.isfinite(state.vel), axis=1)
@@ -71,7 +73,7 @@ def _failure(state: State, residual, dt_i, params: Params, cfg: Config):
         (errors.H_SOLVE, residual > h_tolerance(cfg, state.u.dtype)),
         (errors.TIMESTEP, dt_i < params.dt_min),
         # a support reaching L/2 would see only the nearest image of a pair
-        (errors.SUPPORT, float(cfg.cohesion_range) * state.h >= 0.5 * cfg.box),
+        (errors.SUPPORT, cfg.support_too_wide(state.h)),
     ]
     if cfg.fixed_dt:
         checks.append((errors.DT_FORCED, params.dt_max > cfg.dt_overshoot * dt_i))
@@ -94,7 +96,9 @@ def _status(state: State, code, bad) -> errors.Status:
     )
 
 
-def _commit(old: Carry, new_state: State, new_nbrs: Neighbours, code, bad, batched=False) -> Carry:
+def commit_step(
+    old: Carry, new_state: State, new_nbrs: Neighbours, code, bad, batched=False
+) -> Carry:
     """Take the new state if healthy, else keep the old one and record the failure."""
 
     def fail(_):
@@ -107,7 +111,7 @@ def _commit(old: Carry, new_state: State, new_nbrs: Neighbours, code, bad, batch
     return cond(code == 0, lambda _: Carry(new_state, new_nbrs, old.status), fail, None)
 
 
-def _finish(state: State, residual, params: Params, cfg: Config, dt=None):
+def finish_step(state: State, residual, params: Params, cfg: Config, dt=None):
     """Thermostat (of the step of length ``dt`` that ended at ``state.time``), EOS refresh and
     next Δt; returns (state, per-particle Δt)."""
     if cfg.thermostat:
@@ -126,10 +130,10 @@ def step_dt(state: State, params: Params, cfg: Config):
     return jnp.asarray(dt, state.time.dtype), dt_i
 
 
-def _predicted_temperature(u_pred, state: State, params: Params, cfg: Config, t=None, dt=None):
+def predicted_temperature(u_pred, state: State, params: Params, cfg: Config, t=None, dt=None):
     """T at which a step's rates are evaluated: T(u_pred, rho) (rho_bar with the cohesion
     option), rescaled to mean T0 when the thermostat is on (Eq. 14; what the state will hold
-    after :func:`_finish`, to O(Δt²)); with a quench schedule or τ_T, by the factor of the
+    after :func:`finish_step`, to O(Δt²)); with a quench schedule or τ_T, by the factor of the
     step of length ``dt`` ending at ``t`` (:mod:`jaxsph.thermostat`)."""
     T = eos.temperature(u_pred, cohesive_density(state), params.a, params.k_B)
     return thermostat_temperatures(T, state.mass, params, cfg, t, dt) if cfg.thermostat else T
@@ -156,14 +160,14 @@ def make_static_step(cfg: Config, builder: NeighbourBuilder, *, batched: bool = 
         if cfg.use_conduction:
             u_half = s.u + 0.5 * dt * s.dudt_cond
             u_pred = u_half + 0.5 * dt * s.dudt_cond
-            T = _predicted_temperature(u_pred, s, params, cfg, s.time + dt, dt)
+            T = predicted_temperature(u_pred, s, params, cfg, s.time + dt, dt)
             pairs = carry.nbrs.hydro
             rate = forces.all_conduction(pairs, s.pos, s.mass, s.h, T, s.rho, box, params.kappa)
             new = new._replace(u=u_half + 0.5 * dt * rate, dudt_cond=rate)
         new = new._replace(time=s.time + dt, step=s.step + 1)
-        new, dt_i = _finish(new, jnp.zeros_like(s.u), params, cfg, dt)
-        code, bad = _failure(new, jnp.zeros_like(s.u), dt_i, params, cfg)
-        return _commit(carry, new, carry.nbrs, code, bad, batched)
+        new, dt_i = finish_step(new, jnp.zeros_like(s.u), params, cfg, dt)
+        code, bad = failure_checks(new, jnp.zeros_like(s.u), dt_i, params, cfg)
+        return commit_step(carry, new, carry.nbrs, code, bad, batched)
 
     return step
 
@@ -214,7 +218,7 @@ def make_dynamic_step(cfg: Config, builder: NeighbourBuilder, *, batched: bool =
             terms = {"cohesion_zeta": coh.zeta}
         rho_coh = None if coh is None else coh.rho
         s_pred = s._replace(rho=dens.rho, rho_coh=rho_coh)
-        T = _predicted_temperature(u_pred, s_pred, params, cfg, s.time + dt, dt)
+        T = predicted_temperature(u_pred, s_pred, params, cfg, s.time + dt, dt)
         if cfg.use_cohesion:
             P, c = cohesion.force_eos(dens.rho, T, params)
         else:
@@ -259,9 +263,9 @@ def make_dynamic_step(cfg: Config, builder: NeighbourBuilder, *, batched: bool =
             step=s.step + 1,
             rho_coh=rho_coh,
         )
-        new, dt_i = _finish(new, dens.residual, params, cfg, dt)
-        code, bad = _failure(new, dens.residual, dt_i, params, cfg)
-        return _commit(carry, new, nbrs, code, bad, batched)
+        new, dt_i = finish_step(new, dens.residual, params, cfg, dt)
+        code, bad = failure_checks(new, dens.residual, dt_i, params, cfg)
+        return commit_step(carry, new, nbrs, code, bad, batched)
 
     return step
 

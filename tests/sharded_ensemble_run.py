@@ -103,7 +103,7 @@ def local(out_json: str):
     ):
         ens1, plain = run(size, 1)
         ens4, sharded = run(size, None)  # default: every device
-        compiled = [p._cache_size() for k, p in ens4._chunks.items() if k[0] == "program"]
+        compiled = [p._cache_size() for p in ens4.chunk_programs.values()]
         report[name] = {
             "difference": largest_difference(sharded, plain),
             "rows": int(sharded.state.pos.shape[0]),

@@ -237,26 +237,30 @@ def test_validate_refuses_a_short_range_or_too_long_a_support():
     Config(dim=2, n_ngb=30, cohesion_range=2.0).validate(3000)
 
 
-def test_a_support_beyond_half_the_box_is_refused_and_stops_a_run():
+@pytest.mark.slow  # two slab set-ups with the cohesion option, ~2.5 min
+def test_a_support_beyond_half_the_box_is_refused_and_flagged_by_the_step_check():
     """The minimum image sees one image of a pair: a support λ h >= L/2 would drop pairs.
 
     A 2D liquid slab in its vapour at T0 = 0.8 (N = 1000, N_ngb = 30): the widest vapour h
     is 0.271 L (measured), so λ = 1.5 passes (0.407 L < L/2) and λ = 2 is refused at set-up
-    with one line; a run whose h reaches L/2 / λ stops (errors.SUPPORT) naming the particle."""
+    with one line. The step's own check (``step.failure_checks``, run after every step)
+    passes the start and flags (errors.SUPPORT) exactly the particle whose h is raised to
+    0.34 L. A run driven to that point is not tested here."""
     from jaxsph import errors, step
     from jaxsph.api import setup_scene
 
     kw = dict(dim=2, n=1000, rho_liq=1.4573, rho_vap=0.0717)
-    with pytest.raises(ConfigError, match="reaches half the box"):
+    with pytest.raises(ConfigError, match="reaches half the box") as err:
         setup_scene("slab", cohesion_range=2.0, **kw)
+    assert "\n" not in str(err.value)
     sim, carry = setup_scene("slab", cohesion_range=1.5, **kw)
     s, p = carry.state, sim.cfg.params()
     widest = 1.5 * float(jnp.max(s.h))
     print(f"widest support 1.5 h = {widest:.3f} L")
     assert 0.3 < widest < 0.5
     zero = jnp.zeros_like(s.u)
-    code, bad = step._failure(s, zero, jnp.ones_like(s.u), p, sim.cfg)
+    code, bad = step.failure_checks(s, zero, jnp.ones_like(s.u), p, sim.cfg)
     assert int(code) == 0
     grown = s._replace(h=s.h.at[7].set(0.34 * sim.cfg.box))
-    code, bad = step._failure(grown, zero, jnp.ones_like(s.u), p, sim.cfg)
+    code, bad = step.failure_checks(grown, zero, jnp.ones_like(s.u), p, sim.cfg)
     assert int(code) == errors.SUPPORT and np.flatnonzero(np.asarray(bad)).tolist() == [7]

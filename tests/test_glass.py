@@ -82,14 +82,14 @@ def test_overflow_is_redone():
     h0 = g.support_radius(dim, n, k)
     start = jnp.asarray(g.random_positions(dim, n, 0))
     dyn = g.Dynamics(dim, n, 1.0, h0)
-    spec, nbrs = g._neighbour_spec(dyn, start)
+    spec, nbrs = g.glass_neighbours(dyn, start)
     tight = spec.grown(k_max=spec.k_max // 2)
     tight_nbrs = NeighbourBuilder(tight, n, dim).allocate(start, nbrs.h_ref)
     assert bool(tight_nbrs.overflow)
     run = dict(steps=100, p_min=3e-3, p_half=35.0, tol=0.01, patience=2, log=None)
     np.testing.assert_allclose(
-        g._relax(dyn, tight, tight_nbrs, start, **run),
-        g._relax(dyn, spec, nbrs, start, **run),
+        g.relax_with(dyn, tight, tight_nbrs, start, **run),
+        g.relax_with(dyn, spec, nbrs, start, **run),
         atol=1e-9,
     )
 
@@ -204,7 +204,7 @@ def test_corrupt_entry_is_rebuilt(cached, corrupt, reason):
     with pytest.warns(UserWarning, match=reason):
         rebuilt = g.glass(**TINY, cache_dir=cache_dir)
     np.testing.assert_array_equal(rebuilt, pos)
-    np.testing.assert_array_equal(g._read_entry(path, g.cache_key(**_key_args())), pos)
+    np.testing.assert_array_equal(g.read_entry(path, g.cache_key(**_key_args())), pos)
     assert list(cache_dir.iterdir()) == [path]  # no temporary files left behind
 
 
@@ -242,5 +242,5 @@ def test_noise_target_is_part_of_the_cache_key(tmp_path):
     assert g.cache_path(tmp_path, stopped) != g.cache_path(tmp_path, plain)
     pos = g.glass(**TINY, cache_dir=tmp_path, noise_target=5e-3)
     (path,) = tmp_path.glob("glass_*.npz")
-    assert g._read_entry(path, g.cache_key(**_key_args(), noise_target=5e-3)).shape == pos.shape
+    assert g.read_entry(path, g.cache_key(**_key_args(), noise_target=5e-3)).shape == pos.shape
     assert g.density_noise(pos, 1.0, TINY["n_ngb"], 2) <= 5e-3

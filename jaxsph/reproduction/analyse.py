@@ -17,7 +17,7 @@ from jaxsph import analysis
 from jaxsph.analysis import thermo
 from jaxsph.eos import pressure
 from jaxsph.io import read_snapshot
-from jaxsph.kernel import volume_factor
+from jaxsph.kernel import nominal_h
 
 from .paper import RHO_C, T_C, energy_balance_temperature, epsilon, paper_rows
 from .runs import Record
@@ -59,8 +59,12 @@ def liquid_clusters(pos, rho, h, box=1.0, rho_t=RHO_C, min_size=3):
     return int(np.count_nonzero(sizes >= min_size)), float(sizes.max() / n_l)
 
 
-def bulk_phases(pos, rho, T, n_ngb, mass, dim=2, box=1.0, rho_t=RHO_C, a=2.0, b=0.5, k_B=1.0):
-    """Phase statistics of the particles farther than their support radius from the other phase.
+def domain_bulk_phases(
+    pos, rho, T, n_ngb, mass, dim=2, box=1.0, rho_t=RHO_C, a=2.0, b=0.5, k_B=1.0
+):
+    """Phase statistics of the particles farther than their support radius from the other phase,
+    for domains of any shape (the spinodal's; :func:`jaxsph.analysis.phases.bulk_phases` is
+    the flat slab's, measured away from its two interfaces).
 
     h_i = (n_ngb m / (V_d rho_i))^(1/d) (fixed kernel mass, docs/equations.md §3). Returns the
     counts, median densities, mean temperatures and EOS pressures (Eq. 11) of bulk liquid and
@@ -69,7 +73,7 @@ def bulk_phases(pos, rho, T, n_ngb, mass, dim=2, box=1.0, rho_t=RHO_C, a=2.0, b=
     rho, T = np.asarray(rho, np.float64), np.asarray(T, np.float64)
     liq = rho > rho_t
     d = analysis.nearest_other_phase_distance(pos, liq, box)
-    h = (n_ngb * np.asarray(mass, np.float64) / (volume_factor(dim) * rho)) ** (1.0 / dim)
+    h = nominal_h(rho, np.asarray(mass, np.float64), n_ngb, dim)
     out = {}
     for name, own in (("liq", liq), ("vap", ~liq)):
         bulk = own & (d > h)
@@ -138,7 +142,9 @@ def _particle_statistics(a, rec: Record, t, demixed):
         a["n_clusters_early"] = liquid_clusters(early.pos, early.rho, early.h, early.box)[0]
     if demixed:
         n_ngb = float(p.get("n_ngb", last.parameters.get("n_ngb")))
-        a["bulk"] = bulk_phases(last.pos, last.rho, last.T, n_ngb, last.mass, last.dim, last.box)
+        a["bulk"] = domain_bulk_phases(
+            last.pos, last.rho, last.T, n_ngb, last.mass, last.dim, last.box
+        )
 
 
 def _interval_fits(a, t, xi_l, xi_v, demixed):
@@ -276,7 +282,7 @@ __all__ = [
     "analyse_conduction",
     "analyse_spinodal",
     "analyse_sweep",
-    "bulk_phases",
+    "domain_bulk_phases",
     "conduction_errors",
     "late_window",
     "liquid_clusters",

@@ -31,6 +31,7 @@ import numpy as np
 from jaxsph.config import ConfigError
 from jaxsph.kernel import volume_factor
 from jaxsph.scenes.registry import Scene, SceneSetup, register, split
+from jaxsph.scenes.slab import binodal_where_zero
 
 KEYS = {
     "radius": "float",
@@ -140,19 +141,7 @@ def droplets(
 
 
 def _densities(cfg, p) -> tuple[float, float]:
-    from jaxsph.analysis.thermo import binodal, critical_point
-
-    rho_l, rho_v = p["rho_liq"], p["rho_vap"]
-    if rho_l == 0.0 or rho_v == 0.0:
-        T_c = critical_point(cfg.a, cfg.b, cfg.k_B)[0]
-        if not 0.0 < cfg.T0 < T_c:
-            raise ConfigError(
-                f"invalid T0 = {cfg.T0!r}: allowed in (0, T_c = {T_c:.6g}) when rho_liq or "
-                "rho_vap is 0 (the binodal density)"
-            )
-        b_v, b_l, _ = binodal(cfg.T0, cfg.a, cfg.b, cfg.k_B)
-        rho_l = b_l if rho_l == 0.0 else rho_l
-        rho_v = b_v if rho_v == 0.0 else rho_v
+    rho_l, rho_v = binodal_where_zero(cfg, p["rho_liq"], p["rho_vap"])
     if not 0.0 < rho_v < rho_l < 1.0 / cfg.b:
         raise ConfigError(
             f"invalid rho_liq, rho_vap = {rho_l!r}, {rho_v!r}: allowed 0 < rho_vap < rho_liq "

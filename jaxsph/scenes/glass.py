@@ -85,7 +85,7 @@ class RelaxState(NamedTuple):
 
 def support_radius(dim: int, n: int, n_ngb: float, box: float = 1.0) -> float:
     """Uniform support radius h0 from volume_factor(dim) h0^dim n / box^dim = n_ngb."""
-    return box * (n_ngb / (kernel.volume_factor(dim) * n)) ** (1.0 / dim)
+    return float(kernel.nominal_h(n / box**dim, 1.0, n_ngb, dim))
 
 
 def _wrap(pos: np.ndarray, box: float) -> np.ndarray:
@@ -131,7 +131,7 @@ def _neighbour_config(dim: int, memory_limit_gb: float | None) -> Config:
     return Config(dim=dim, neighbour_blocks=1, memory_limit_gb=memory_limit_gb)
 
 
-def _neighbour_spec(dyn, pos, memory_limit_gb=None) -> tuple[NeighbourSpec, object]:
+def glass_neighbours(dyn, pos, memory_limit_gb=None) -> tuple[NeighbourSpec, object]:
     """The engine's one-level cell-search list of radius h0 + skin at ``pos``, sized (and
     checked by the memory guard) like a run's: (spec, neighbours)."""
     cfg = _neighbour_config(dyn.dim, memory_limit_gb)
@@ -258,12 +258,12 @@ def relax_glass(
             def measure(p):
                 return density_noise(np.asarray(p), box, n_ngb, dim)
 
-        spec, nbrs = _neighbour_spec(dyn, pos, memory_limit_gb)
+        spec, nbrs = glass_neighbours(dyn, pos, memory_limit_gb)
         args = (steps, p_min, p_half, tol, patience, log, noise_target, measure)
-        return _relax(dyn, spec, nbrs, pos, *args, memory_limit_gb=memory_limit_gb)
+        return relax_with(dyn, spec, nbrs, pos, *args, memory_limit_gb=memory_limit_gb)
 
 
-def _relax(
+def relax_with(
     dyn: Dynamics,
     spec,
     nbrs,
@@ -278,7 +278,9 @@ def _relax(
     measure=None,
     memory_limit_gb=None,
 ):
-    """Run chunks from ``pos`` until the stopping rule of ``relax_glass`` (x64 enabled).
+    """Run chunks from ``pos`` with the given list ``spec`` and neighbours ``nbrs`` (from
+    :func:`glass_neighbours`, or any list of that radius) until the stopping rule of
+    :func:`relax_glass` (x64 enabled); an overflowing list is grown and the chunk redone.
 
     With ``noise_target``, the chunk whose fixed-h0 noise first falls to ``NEAR_TARGET`` times
     the target is replayed step by step; the first step after which ``measure(pos)`` (the
@@ -453,14 +455,14 @@ def _checksum(pos: np.ndarray) -> str:
     return hashlib.sha256(np.ascontiguousarray(pos, dtype="<f8").tobytes()).hexdigest()
 
 
-def _write_entry(path: Path, pos: np.ndarray, key: dict, noise: float) -> None:
+def write_entry(path: Path, pos: np.ndarray, key: dict, noise: float) -> None:
     """Write ``pos`` with its metadata (key, shape, sha256, noise) atomically."""
     meta = {"key": key, "shape": list(pos.shape), "sha256": _checksum(pos), "noise": noise}
     with atomic_path(path) as tmp, open(tmp, "wb") as f:
         np.savez(f, pos=pos, meta=np.array(json.dumps(meta, sort_keys=True)))
 
 
-def _read_entry(path: Path, key: dict) -> np.ndarray:
+def read_entry(path: Path, key: dict) -> np.ndarray:
     """Load and check a cache entry; raise ValueError naming the problem if it is unusable."""
     try:
         with np.load(path, allow_pickle=False) as data:
@@ -504,11 +506,11 @@ def glass(
     path = cache_path(Path(cache_dir) if cache_dir is not None else default_cache_dir(), key)
     if path.exists():
         try:
-            return _read_entry(path, key)
+            return read_entry(path, key)
         except ValueError as err:
             warnings.warn(f"glass cache entry {path} is invalid ({err}); rebuilding", stacklevel=2)
     pos = relax_glass(
         dim, n, n_ngb, seed, box, noise_target=noise_target, memory_limit_gb=memory_limit_gb
     )
-    _write_entry(path, pos, key, density_noise(pos, box, n_ngb, dim))
+    write_entry(path, pos, key, density_noise(pos, box, n_ngb, dim))
     return pos

@@ -23,7 +23,6 @@ import numpy as np
 
 from jaxsph.config import Config, ConfigError
 from jaxsph.docs_reference import unknown_key_message
-from jaxsph.kernel import volume_factor
 from jaxsph.presets import unknown_preset_message
 
 #: Scene keys every scene has, with their kinds (see :func:`coerce`).
@@ -297,14 +296,6 @@ def check(params: Mapping[str, Any]) -> None:
         f"in (0, t_end = {scene['t_end']:g}]",
     )
     cfg.validate(n)
-    support = (cfg.n_ngb * cfg.box**cfg.dim / (volume_factor(cfg.dim) * n)) ** (1.0 / cfg.dim)
-    _require(
-        2.0 * support < cfg.box,
-        "n_ngb",
-        cfg.n_ngb,
-        f"< {cfg.n_ngb * (cfg.box / (2 * support)) ** cfg.dim:.4g} for n = {n} in dim {cfg.dim} "
-        "(the kernel support must be under half the box)",
-    )
 
 
 def particle_mass(rho0: float, box: float, dim: int, n: int) -> np.ndarray:

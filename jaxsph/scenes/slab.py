@@ -76,16 +76,12 @@ def _defaults(dim: int) -> dict[str, Any]:
     }
 
 
-def start_densities(params: dict[str, Any]) -> tuple[float, float]:
-    """(rho_liq, rho_vap) of resolved ``params``: a 0 key is the binodal density at T0 (§6).
-
-    ConfigError (one line) unless 0 < rho_vap < rho0 < rho_liq < 1/b, and for a 0 key unless
-    0 < T0 < T_c.
-    """
+def binodal_where_zero(cfg, rho_l: float, rho_v: float) -> tuple[float, float]:
+    """(rho_liq, rho_vap) with a 0 replaced by the binodal density at ``cfg.T0`` (Maxwell's
+    construction, docs/equations.md §6); ConfigError (one line) for a 0 unless 0 < T0 < T_c.
+    Shared by the slab and droplet scenes."""
     from jaxsph.analysis.thermo import binodal, critical_point
 
-    cfg, p = split(params)
-    rho_l, rho_v = p["rho_liq"], p["rho_vap"]
     if rho_l == 0.0 or rho_v == 0.0:
         T_c = critical_point(cfg.a, cfg.b, cfg.k_B)[0]
         if not 0.0 < cfg.T0 < T_c:
@@ -96,6 +92,17 @@ def start_densities(params: dict[str, Any]) -> tuple[float, float]:
         b_v, b_l, _ = binodal(cfg.T0, cfg.a, cfg.b, cfg.k_B)
         rho_l = b_l if rho_l == 0.0 else rho_l
         rho_v = b_v if rho_v == 0.0 else rho_v
+    return rho_l, rho_v
+
+
+def start_densities(params: dict[str, Any]) -> tuple[float, float]:
+    """(rho_liq, rho_vap) of resolved ``params``: a 0 key is the binodal density at T0 (§6).
+
+    ConfigError (one line) unless 0 < rho_vap < rho0 < rho_liq < 1/b, and for a 0 key unless
+    0 < T0 < T_c.
+    """
+    cfg, p = split(params)
+    rho_l, rho_v = binodal_where_zero(cfg, p["rho_liq"], p["rho_vap"])
     rho0, rho_max = p["rho0"], 1.0 / cfg.b
     for key, value, ok, allowed in (
         ("rho_vap", rho_v, 0.0 < rho_v < rho0, f"in (0, rho0 = {rho0:g}), or 0 for the binodal"),

@@ -133,80 +133,68 @@ def seed_members(params: dict[str, Any]) -> list[tuple[str, dict[str, Any]]]:
     return _members(params, "seed", params["seeds"], lambda s: f"seed_{s}", "seeds")
 
 
-SPINODAL = register(
-    Scene(
-        name="spinodal",
-        summary=(
-            "quench of rho0 = 0.5 to T0 = 0.8 with thermostat (thermostat=false for nt); "
-            "--preset paper: the paper's 3D N = 1e5 to t = 20 (GPU scale)"
-        ),
-        defaults=_defaults,
-        build=lambda params: build("spinodal", params),
-        keys=KEYS,
-        default_dim=2,
-        presets=scene_presets("spinodal"),
+def _spinodal_scene(name: str, summary: str, defaults, keys=KEYS, members=None) -> Scene:
+    """Register a scene of the spinodal set-up (2D by default, with its presets)."""
+    return register(
+        Scene(
+            name=name,
+            summary=summary,
+            defaults=defaults,
+            build=lambda params: build(name, params),
+            keys=keys,
+            members=members,
+            default_dim=2,
+            presets=scene_presets(name),
+        )
     )
+
+
+SPINODAL = _spinodal_scene(
+    "spinodal",
+    (
+        "quench of rho0 = 0.5 to T0 = 0.8 with thermostat (thermostat=false for nt); "
+        "--preset paper: the paper's 3D N = 1e5 to t = 20 (GPU scale)"
+    ),
+    _defaults,
 )
 
-DEFAULT = register(
-    Scene(
-        name="default",
-        summary=(
-            "what `jaxsph run` runs: 2D spinodal at T0 = 0.8 with thermostat, N = 2000, "
-            "n_ngb = 30, to t = 3 (about 3 min on 2 CPU cores)"
-        ),
-        defaults=lambda dim: _defaults(dim, **DEFAULT_RUN),
-        build=lambda params: build("default", params),
-        keys=KEYS,
-        default_dim=2,
-        presets=scene_presets("default"),
-    )
+DEFAULT = _spinodal_scene(
+    "default",
+    (
+        "what `jaxsph run` runs: 2D spinodal at T0 = 0.8 with thermostat, N = 2000, "
+        "n_ngb = 30, to t = 3 (about 3 min on 2 CPU cores)"
+    ),
+    lambda dim: _defaults(dim, **DEFAULT_RUN),
 )
 
-QUENCH_SWEEP = register(
-    Scene(
-        name="quench-sweep",
-        summary=(
-            "spinodal for each T0 in T0s (default 0.6, 0.7, 0.8, 0.9; --preset paper: the "
-            "paper's ten), each in OUT/T0_0.80/ ...: one after another, or in one compiled "
-            "call with batched=true"
-        ),
-        defaults=lambda dim: _defaults(dim, T0s=SWEEP_T0S, batched=False, **SWEEP_RUN),
-        build=lambda params: build("quench-sweep", params),
-        keys={**KEYS, "T0s": "floats", "batched": "bool"},
-        members=sweep_members,
-        default_dim=2,
-        presets=scene_presets("quench-sweep"),
-    )
+QUENCH_SWEEP = _spinodal_scene(
+    "quench-sweep",
+    (
+        "spinodal for each T0 in T0s (default 0.6, 0.7, 0.8, 0.9; --preset paper: the "
+        "paper's ten), each in OUT/T0_0.80/ ...: one after another, or in one compiled "
+        "call with batched=true"
+    ),
+    lambda dim: _defaults(dim, T0s=SWEEP_T0S, batched=False, **SWEEP_RUN),
+    keys={**KEYS, "T0s": "floats", "batched": "bool"},
+    members=sweep_members,
 )
 
-SEED_SWEEP = register(
-    Scene(
-        name="seed-sweep",
-        summary=(
-            "spinodal for each glass seed in seeds (default 0 ... 3), batched in one compiled "
-            "call; the report gives the mean and spread of t_D and of the growth exponent"
-        ),
-        defaults=lambda dim: _defaults(dim, seeds=(0, 1, 2, 3), batched=True, **SWEEP_RUN),
-        build=lambda params: build("seed-sweep", params),
-        keys={**KEYS, "seeds": "ints", "batched": "bool"},
-        members=seed_members,
-        default_dim=2,
-        presets=scene_presets("seed-sweep"),
-    )
+SEED_SWEEP = _spinodal_scene(
+    "seed-sweep",
+    (
+        "spinodal for each glass seed in seeds (default 0 ... 3), batched in one compiled "
+        "call; the report gives the mean and spread of t_D and of the growth exponent"
+    ),
+    lambda dim: _defaults(dim, seeds=(0, 1, 2, 3), batched=True, **SWEEP_RUN),
+    keys={**KEYS, "seeds": "ints", "batched": "bool"},
+    members=seed_members,
 )
 
-NUCLEATION = register(
-    Scene(
-        name="nucleation",
-        summary=(
-            "spinodal set-up at T0 = 1.1, just below T_c, where droplets nucleate: slowly, the "
-            "default's t = 5 is a short look; --preset paper runs 3D N = 1e5 to t = 50"
-        ),
-        defaults=lambda dim: _defaults(dim, T0=1.1),
-        build=lambda params: build("nucleation", params),
-        keys=KEYS,
-        default_dim=2,
-        presets=scene_presets("nucleation"),
-    )
+NUCLEATION = _spinodal_scene(
+    "nucleation",
+    (
+        "spinodal set-up at T0 = 1.1, just below T_c, where droplets nucleate: slowly, the "
+        "default's t = 5 is a short look; --preset paper runs 3D N = 1e5 to t = 50"
+    ),
+    lambda dim: _defaults(dim, T0=1.1),
 )
