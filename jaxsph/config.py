@@ -234,15 +234,15 @@ class Config:
             _check(self.n_ngb < n, "n_ngb", self.n_ngb, f"< the particle count n = {n}")
             # the widest support at the nominal h must stay below box / 2 (minimum image)
             h = nominal_h(n / self.box**self.dim, 1.0, self.n_ngb, self.dim)
-            if self.support_too_wide(h) and self.use_cohesion:
-                _check(
-                    False,
-                    "cohesion_range",
-                    self.cohesion_range,
-                    f"< box / (2 h) = {0.5 * self.box / h:.3g} at n = {n} (minimum image)",
-                )
+            too_wide = self.support_too_wide(h)
             _check(
-                not self.support_too_wide(h),
+                not (too_wide and self.use_cohesion),
+                "cohesion_range",
+                self.cohesion_range,
+                f"< box / (2 h) = {0.5 * self.box / h:.3g} at n = {n} (minimum image)",
+            )
+            _check(
+                not too_wide,
                 "n_ngb",
                 self.n_ngb,
                 f"< {self.n_ngb * (self.box / (2 * h)) ** self.dim:.4g} for n = {n} in dim "

@@ -206,6 +206,3 @@ def _at_root_jvp(cfg, primals, tangents):
     dh = -h * dg / (dim + h * exact / rho)
     dout = tangent_of(dh, dpos, dmass, dn)
     return (h, *out), (dh, *dout)
-
-
-nominal_h = kernel.nominal_h  # h from the fixed-kernel-mass condition, for the callers here

@@ -15,10 +15,10 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxsph.config import Config
-from jaxsph.density import nominal_h
 from jaxsph.errors import Status
 from jaxsph.io import CheckpointError, load_checkpoint
 from jaxsph.io.checkpoints import FORMAT_NAME
+from jaxsph.kernel import nominal_h
 from jaxsph.memory import guard
 from jaxsph.neighbours import NeighbourSpec
 from jaxsph.simulation import Simulation

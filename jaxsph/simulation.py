@@ -76,8 +76,9 @@ def _check_support(cfg: Config, h) -> None:
     """One-line ConfigError when a start's widest kernel support (λ h with the cohesion
     option) reaches half the box: the minimum image would miss pairs there. During a run the
     same limit stops the run (``errors.SUPPORT``)."""
-    widest = cfg.support_reach * float(jnp.max(h))
-    if cfg.support_too_wide(float(jnp.max(h))):
+    h_max = float(jnp.max(h))
+    widest = cfg.support_reach * h_max
+    if cfg.support_too_wide(h_max):
         name = "cohesion_range h" if cfg.use_cohesion else "h"
         fix = (
             ", a smaller n_ngb or a smaller cohesion_range"

@@ -18,7 +18,8 @@ import numpy as np
 from .cell_fill import fill_overflow, list_counts
 from .cell_search import CHUNK_CANDIDATES, FILL_CANDIDATES, grown_grid, plan_grid, search
 from .config import Config, ConfigError, Params
-from .density import h_tolerance, nominal_h, solve_h
+from .density import h_tolerance, solve_h
+from .kernel import nominal_h
 from .memory import guard_search
 from .neighbours import NeighbourBuilder, Neighbours, NeighbourSpec, plan_blocks, row_counts
 from .state import State
