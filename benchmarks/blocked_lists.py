@@ -10,7 +10,7 @@
 
 Per case and B: the row blocks (rows x width), listed slots sum_b N_b K_b per particle, valid
 pairs per particle, the best of ``--repeat`` timed chunks of ``--steps`` steps (after a
-warm-up through :func:`~jaxsph.integrate.advance`, which re-plans on overflow), and, timed
+warm-up through :func:`~jaxsph.engine.simulation.advance`, which re-plans on overflow), and, timed
 alone, one pair pass (linearised density + hydro with viscosity and conduction) and one
 neighbour rebuild (jax-md update + compaction). Nothing here is asserted.
 """
@@ -51,8 +51,8 @@ def _best_ms(fn, *args, repeat=5):
 
 def _parts_ms(sim, carry, params):
     """(one pair pass: linearised density + hydro, one rebuild) in ms at ``carry``."""
-    from jaxsph import forces
-    from jaxsph.density import solve_h
+    from jaxsph.physics import forces
+    from jaxsph.physics.density import solve_h
 
     cfg, s, nbrs = sim.cfg, carry.state, carry.nbrs
     terms = {"use_viscosity": cfg.use_viscosity, "use_conduction": cfg.use_conduction}
@@ -68,11 +68,11 @@ def _parts_ms(sim, carry, params):
 
 
 def _measure(cfg, pos, args, dtype):
-    from jaxsph import integrate
+    import jaxsph
 
     n = len(pos)
-    sim, carry = integrate.setup(cfg, pos, 0.5 / n, T=0.8, dtype=dtype)
-    sim, carry = integrate.advance(sim, carry, 0.5 * args.steps * cfg.dt_max)  # warm, re-plan
+    sim, carry = jaxsph.setup(cfg, pos, 0.5 / n, T=0.8, dtype=dtype)
+    sim, carry = jaxsph.advance(sim, carry, 0.5 * args.steps * cfg.dt_max)  # warm, re-plan
     params = cfg.params(dtype)
     chunk = sim.chunk_fn(args.steps)
     far = jnp.asarray(1e9, dtype)

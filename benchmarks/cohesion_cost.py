@@ -21,7 +21,7 @@ def measure(dim: int, n: int, lam: float, steps: int, extra: dict) -> dict:
     """ms per step of ``steps`` steps after a 50-step warm-up chunk."""
     import jax
 
-    from jaxsph.api import setup_scene
+    from jaxsph.scenes.start import setup_scene
 
     sim, carry = setup_scene(
         "slab", dim=dim, n=n, cohesion_range=lam, rho_liq=1.4615, rho_vap=0.116, **extra

@@ -38,10 +38,10 @@ jax.config.update("jax_enable_x64", True)
 
 import jax.numpy as jnp  # noqa: E402
 
-from jaxsph import integrate  # noqa: E402
+import jaxsph  # noqa: E402
 from jaxsph.config import Config  # noqa: E402
+from jaxsph.core.state import internal_energy_total, kinetic_energy  # noqa: E402
 from jaxsph.scenes.lattice import lattice  # noqa: E402
-from jaxsph.state import internal_energy_total, kinetic_energy  # noqa: E402
 
 RHO0, T_INIT, V_RMS = 0.5, 1.5, 0.3
 #: dim -> (lattice side, N_ngb): 1024 particles in 2D, 2197 in 3D
@@ -77,7 +77,7 @@ def run_case(name, t_end, n_out=20):
     vel = np.random.default_rng(7).normal(0.0, V_RMS, pos.shape)
     vel -= vel.mean(axis=0)
     t0 = time.perf_counter()
-    sim, carry = integrate.setup(cfg, pos, RHO0 / n, vel=vel, T=T_INIT, dtype=dtype)
+    sim, carry = jaxsph.setup(cfg, pos, RHO0 / n, vel=vel, T=T_INIT, dtype=dtype)
 
     def energy(s):  # accumulated in float64 whatever the run's dtype
         return float(kinetic_energy(s).astype(jnp.float64)) + float(
@@ -88,7 +88,7 @@ def run_case(name, t_end, n_out=20):
     times, dE = [0.0], [0.0]
     E0 = energy(carry.state)
     for k in range(1, n_out + 1):
-        sim, carry = integrate.advance(sim, carry, t_end * k / n_out)
+        sim, carry = jaxsph.advance(sim, carry, t_end * k / n_out)
         times.append(float(carry.state.time))
         dE.append((energy(carry.state) - E0) / mass)
     wall = time.perf_counter() - t0
@@ -123,7 +123,7 @@ def splitting(t_end=0.04, dts=(4e-4, 2e-4, 1e-4), dt_ref=2.5e-5):
         for thermostat in (False, True):
             cfg = Config(dim=2, n_ngb=30, T0=1.3, thermostat=thermostat, fixed_dt=True,
                          dt_max=dt_ref, conduction=conduction)  # fmt: skip
-            sim, carry = integrate.setup(cfg, pos, RHO0 / len(pos), vel=vel, T=1.3)
+            sim, carry = jaxsph.setup(cfg, pos, RHO0 / len(pos), vel=vel, T=1.3)
             chunk, params = sim.chunk_fn(int(round(t_end / dt_ref)) + 1), cfg.params()
             ends = {}
             for dt in (dt_ref, *dts):

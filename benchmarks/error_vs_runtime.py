@@ -28,7 +28,7 @@ jax.config.update("jax_enable_x64", True)
 
 import numpy as np  # noqa: E402
 
-from jaxsph import accuracy  # noqa: E402
+from jaxsph.studies import accuracy  # noqa: E402
 
 CONDUCTION_DTS = (1e-4, 1e-3, 1e-2, 1.0)
 

@@ -47,7 +47,7 @@ def _jax():
 
 
 def _memory_system(n_side: int):
-    from jaxsph import integrate
+    import jaxsph
     from jaxsph.config import Config
     from jaxsph.scenes.lattice import lattice
 
@@ -56,7 +56,7 @@ def _memory_system(n_side: int):
     vel = np.random.default_rng(4).normal(0.0, 0.2, pos.shape)
     vel -= vel.mean(axis=0)
     cfg = Config(dim=2, n_ngb=24, T0=1.5, thermostat=True, fixed_dt=True, dt_max=1e-4)
-    sim, carry = integrate.setup(cfg, pos, 0.5 / n, vel=vel, T=1.5)
+    sim, carry = jaxsph.setup(cfg, pos, 0.5 / n, vel=vel, T=1.5)
     return cfg, sim, carry
 
 
@@ -74,8 +74,8 @@ def case(mode: str, n_steps: int, n_side: int, levels: int) -> dict:
     jax = _jax()
     import jax.numpy as jnp
 
-    from jaxsph.differentiable import rollout
-    from jaxsph.state import kinetic_energy
+    from jaxsph.core.state import kinetic_energy
+    from jaxsph.engine.differentiable import rollout
 
     cfg, sim, carry = _memory_system(n_side)
     p0 = cfg.params()
@@ -137,19 +137,19 @@ def horizon(horizons: list[int], piece: int, n_side: int) -> list[dict]:
     jax = _jax()
     import jax.numpy as jnp
 
-    from jaxsph import integrate
+    import jaxsph
     from jaxsph.config import Config
-    from jaxsph.differentiable import rollout
+    from jaxsph.core.state import kinetic_energy
+    from jaxsph.engine.differentiable import rollout
     from jaxsph.scenes.lattice import lattice
-    from jaxsph.state import kinetic_energy
 
     pos = lattice(n_side, 2, jitter=0.15, seed=5)
     n = len(pos)
     cfg = Config(dim=2, n_ngb=24, T0=0.8, thermostat=True, dt_max=2e-3)
-    sim, carry = integrate.setup(cfg, pos, 0.5 / n, T=0.8)
+    sim, carry = jaxsph.setup(cfg, pos, 0.5 / n, T=0.8)
     # size the neighbour list for the whole run first (demixing changes the counts): the host
     # driver grows it on overflow; the pure rollout then starts from fresh lists of that size
-    sim, _ = integrate.advance(sim, carry, 1.2 * max(horizons) * cfg.dt_max)
+    sim, _ = jaxsph.advance(sim, carry, 1.2 * max(horizons) * cfg.dt_max)
     carry = carry._replace(nbrs=sim.fresh_neighbours(carry.state))
     p0 = cfg.params()
     names = ("kappa", "alpha", "T0")

@@ -8,11 +8,11 @@ Each piece is the engine's own function, jitted alone and called on a realistic 
 ``jax.block_until_ready`` in ``--repeat`` rounds that also time a compiled chunk of ``--steps``
 steps (every piece once per round, best of the rounds), so a busy machine slows all alike:
 
-- ``density``: :func:`jaxsph.density.solve_h` as the step calls it (linearised: one summation
-  and one Newton step, the full solve only when the linearisation is not good enough);
-- ``force`` / ``force_visc`` / ``force_hydro``: :func:`jaxsph.forces.all_rates` with viscosity
-  and conduction / viscosity only / neither; the differences give the viscous and conduction
-  shares of the pair pass;
+- ``density``: :func:`jaxsph.physics.density.solve_h` as the step calls it (linearised: one
+  summation and one Newton step, the full solve only when the linearisation is not good enough);
+- ``force`` / ``force_visc`` / ``force_hydro``: :func:`jaxsph.physics.forces.all_rates` with
+  viscosity and conduction / viscosity only / neither; the differences give the viscous and
+  conduction shares of the pair pass;
 - ``nbr_check``: :meth:`NeighbourBuilder.update` when no rebuild is due (the displacement and
   h checks), ``rebuild``: :meth:`NeighbourBuilder.rebuild` (jax-md update + compaction into row
   blocks; ``rebuild_search`` and ``rebuild_compact`` alone), charged at the measured rebuild rate;
@@ -21,7 +21,7 @@ steps (every piece once per round, best of the rounds), so a busy machine slows 
 - ``control_flow``: a chunk of null steps through the engine's conds (the scan's active test,
   the neighbour update with no rebuild due, the commit) on the real carry: what passing the
   carry through them costs;
-- ``host``: what :func:`jaxsph.simulation.advance` does between chunks (a chunk call whose
+- ``host``: what :func:`jaxsph.engine.simulation.advance` does between chunks (a chunk call whose
   steps are all skipped, the scalar reads), per step at 2000 steps per chunk.
 
 The step itself is the compiled chunk's wall time per step; the remainder (step - sum of the
@@ -66,9 +66,9 @@ def bench(fn, *args, repeat: int = 20) -> Timing:
 
 def step_inputs(sim, carry, params):
     """The quantities the step feeds its pieces, computed as :func:`make_dynamic_step` does."""
-    from jaxsph import eos
-    from jaxsph.density import solve_h
-    from jaxsph.step import predicted_temperature
+    from jaxsph.engine.step import predicted_temperature
+    from jaxsph.physics import eos
+    from jaxsph.physics.density import solve_h
 
     cfg, spec = sim.cfg, sim.spec
 
@@ -128,11 +128,11 @@ def time_pieces(
 
 def piece_fns(sim, carry, params, which=None) -> dict:
     """{piece: zero-argument jitted callable} of the step's pieces at ``carry``."""
-    from jaxsph import eos, forces
-    from jaxsph import step as stepmod
-    from jaxsph.cell_search import search
-    from jaxsph.density import density_sums, solve_h
-    from jaxsph.scan import make_chunk
+    from jaxsph.engine import step as stepmod
+    from jaxsph.engine.scan import make_chunk
+    from jaxsph.neighbours.cell_search import search
+    from jaxsph.physics import eos, forces
+    from jaxsph.physics.density import density_sums, solve_h
 
     cfg, spec, builder = sim.cfg, sim.spec, sim.builder
     s, nbrs = carry.state, carry.nbrs
@@ -229,10 +229,10 @@ def piece_fns(sim, carry, params, which=None) -> dict:
 
 
 def host_between_chunks(compiled, carry, params, *, repeat: int = 20) -> Timing:
-    """What :func:`jaxsph.simulation.advance` does per chunk besides the steps: a chunk call
+    """What :func:`jaxsph.engine.simulation.advance` does per chunk besides the steps: a chunk call
     (here with every step skipped: t_target = the current time) and the scalar reads."""
-    from jaxsph import errors
-    from jaxsph.step import neighbour_trouble
+    from jaxsph.engine import errors
+    from jaxsph.engine.step import neighbour_trouble
 
     now = carry.state.time
 

@@ -13,7 +13,7 @@ behaviour live in the test suite). ``--jobs`` cases run at once (default 2, one 
 Cases: deep and near-critical quenches, stiff conduction, α, forced Δt, float32
 against float64, colliding liquid slabs towards ρ = 1/b (2D and 3D), a 3D deep quench, and 2D
 particle counts 10^4, 10^5 and 10^6 (a few steps each; ``--big-n`` to change: 10^5 peaks at
-8.9 GB; 10^6 would need about 70 GB and the memory guard, :mod:`jaxsph.memory`, refuses it in
+8.9 GB; 10^6 would need about 70 GB and the memory guard, :mod:`jaxsph.engine.memory`, refuses it in
 one line on a 24 GB machine).
 """
 

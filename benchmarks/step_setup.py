@@ -17,7 +17,7 @@ DEFAULT_NGB = {2: 30.0, 3: 64.0}
 
 def build(n_side: int, dim: int, dtype, n_ngb: float, blocks: int = 3, **cfg_changes):
     """(cfg, sim, carry, params, setup seconds) of the spinodal lattice start."""
-    from jaxsph import integrate
+    import jaxsph
     from jaxsph.config import Config
     from jaxsph.scenes.lattice import lattice
 
@@ -27,7 +27,7 @@ def build(n_side: int, dim: int, dtype, n_ngb: float, blocks: int = 3, **cfg_cha
         dim=dim, n_ngb=n_ngb, T0=0.8, thermostat=True, neighbour_blocks=blocks, **cfg_changes
     )
     t0 = time.perf_counter()
-    sim, carry = integrate.setup(cfg, pos, 0.5 / n, T=0.8, dtype=dtype)
+    sim, carry = jaxsph.setup(cfg, pos, 0.5 / n, T=0.8, dtype=dtype)
     jax.block_until_ready(carry.state.pos)
     return cfg, sim, carry, cfg.params(dtype), time.perf_counter() - t0
 

@@ -49,7 +49,8 @@ def run_case(case, args):
     import jax
 
     jax.config.update("jax_enable_x64", True)
-    from jaxsph import integrate, scenes
+    import jaxsph
+    from jaxsph import scenes
     from jaxsph.analysis.surface import laplace_pressure, mechanical_tension, pressure_tensor
 
     m, rho_l, rho_v = _mass_ref(args.n_ref, args.T0)
@@ -72,12 +73,12 @@ def run_case(case, args):
         params = scenes.resolve(scene, {**common, "radius": R, "n": _n_for(m, rho_mean)})
     setup = scene.build(params)
     cfg = setup.config
-    sim, carry = integrate.setup(cfg, setup.pos, setup.mass, T=setup.T)
+    sim, carry = jaxsph.setup(cfg, setup.pos, setup.mass, T=setup.T)
     p = cfg.params()
     rows, started = [], time.perf_counter()
     times = np.arange(args.out_every, args.t_end + 1e-9, args.out_every)
     for t in times:
-        sim, carry = integrate.advance(sim, carry, float(t))
+        sim, carry = jaxsph.advance(sim, carry, float(t))
         s = carry.state
         row = {"t": float(s.time), "step": int(s.step)}
         if case == "slab":

@@ -11,67 +11,56 @@ The public surface, enough for a notebook::
     jaxsph.run_scene("spinodal", jaxsph.scene_parameters("spinodal", dim=2), "runs/sd")
     snap = jaxsph.read_snapshot("runs/sd/snapshot_0003.hdf5")
 
-Submodules: :mod:`jaxsph.analysis` (phase diagram, lengths, fits, figures), :mod:`jaxsph.eos`,
-:mod:`jaxsph.fitting` (optax), :mod:`jaxsph.scenes`, :mod:`jaxsph.presets` (named sets of keys,
-e.g. ``preset="paper"``), :mod:`jaxsph.io` and one module per physical term.
+The package in layers, each importing only from those before it: :mod:`jaxsph.core` (the
+state pytree), :mod:`jaxsph.neighbours`, :mod:`jaxsph.physics` (one module per term),
+:mod:`jaxsph.config` with :mod:`jaxsph.presets` and :mod:`jaxsph.keys`, :mod:`jaxsph.io`,
+:mod:`jaxsph.engine`, :mod:`jaxsph.analysis`, :mod:`jaxsph.scenes`, :mod:`jaxsph.drivers` (run
+directories, the command line), :mod:`jaxsph.studies` (optax fits, error against run time) and
+:mod:`jaxsph.reproduction` (the paper's experiments). The names above are the public face;
+every module can also be imported by its path, e.g. ``jaxsph.physics.eos``.
 """
 
 __version__ = "0.1.0"
 
+from jaxsph.core.lazy import lazy_attributes  # noqa: E402 (after the version)
+
 #: Public names -> the module that defines them, imported on first use.
 _NAMES = {
-    "build_scene": "jaxsph.api",
-    "scene_parameters": "jaxsph.api",
-    "setup_scene": "jaxsph.api",
+    "build_scene": "jaxsph.scenes.start",
+    "scene_parameters": "jaxsph.scenes.start",
+    "setup_scene": "jaxsph.scenes.start",
     "Config": "jaxsph.config",
     "ConfigError": "jaxsph.config",
     "Params": "jaxsph.config",
-    "check": "jaxsph.differentiable",
-    "healthy": "jaxsph.differentiable",
-    "rollout": "jaxsph.differentiable",
-    "Ensemble": "jaxsph.ensemble",
-    "advance_ensemble": "jaxsph.ensemble",
-    "ensemble_params": "jaxsph.ensemble",
-    "member": "jaxsph.ensemble",
-    "setup_ensemble": "jaxsph.ensemble",
-    "NeighbourListError": "jaxsph.errors",
-    "SimulationError": "jaxsph.errors",
-    "Status": "jaxsph.errors",
+    "check": "jaxsph.engine.differentiable",
+    "healthy": "jaxsph.engine.differentiable",
+    "rollout": "jaxsph.engine.differentiable",
+    "Ensemble": "jaxsph.engine.ensemble",
+    "advance_ensemble": "jaxsph.engine.ensemble",
+    "ensemble_params": "jaxsph.engine.ensemble",
+    "member": "jaxsph.engine.ensemble",
+    "setup_ensemble": "jaxsph.engine.ensemble",
+    "NeighbourListError": "jaxsph.engine.errors",
+    "SimulationError": "jaxsph.engine.errors",
+    "Status": "jaxsph.engine.errors",
     "list_snapshots": "jaxsph.io",
     "read_series": "jaxsph.io",
     "read_snapshot": "jaxsph.io",
-    "restart": "jaxsph.run",
-    "run_scene": "jaxsph.run",
+    "restart": "jaxsph.drivers.launch",
+    "run_scene": "jaxsph.drivers.launch",
     "glass": "jaxsph.scenes.glass",
     "lattice": "jaxsph.scenes.lattice",
-    "Simulation": "jaxsph.simulation",
-    "advance": "jaxsph.simulation",
-    "setup": "jaxsph.simulation",
-    "State": "jaxsph.state",
-    "internal_energy_total": "jaxsph.state",
-    "kinetic_energy": "jaxsph.state",
-    "Carry": "jaxsph.step",
+    "Simulation": "jaxsph.engine.simulation",
+    "advance": "jaxsph.engine.simulation",
+    "setup": "jaxsph.engine.simulation",
+    "State": "jaxsph.core.state",
+    "internal_energy_total": "jaxsph.core.state",
+    "kinetic_energy": "jaxsph.core.state",
+    "Carry": "jaxsph.engine.step",
 }
 
 
-def __getattr__(name: str):
-    """Import a public name's module on first use, so that ``import jaxsph`` (and the command
-    line's argument checks) do not load JAX until something needs it."""
-    import importlib
-
-    if name in _NAMES:
-        value = getattr(importlib.import_module(_NAMES[name]), name)
-    elif name.startswith("_"):
-        raise AttributeError(f"module 'jaxsph' has no attribute {name!r}")
-    else:  # any submodule, as ``jaxsph.batching`` after ``import jaxsph``
-        try:
-            value = importlib.import_module(f"jaxsph.{name}")
-        except ModuleNotFoundError as err:
-            if err.name != f"jaxsph.{name}":
-                raise
-            raise AttributeError(f"module 'jaxsph' has no attribute {name!r}") from None
-    globals()[name] = value
-    return value
+__getattr__ = lazy_attributes(__name__, _NAMES)
 
 
 def __dir__() -> list[str]:
@@ -94,19 +83,24 @@ __all__ = [
     "analysis",
     "build_scene",
     "check",
+    "core",
+    "drivers",
+    "engine",
     "ensemble_params",
-    "eos",
-    "fitting",
     "glass",
     "healthy",
     "internal_energy_total",
+    "io",
     "kinetic_energy",
     "lattice",
     "list_snapshots",
     "member",
+    "neighbours",
+    "physics",
     "presets",
     "read_series",
     "read_snapshot",
+    "reproduction",
     "restart",
     "rollout",
     "run_scene",
@@ -115,4 +109,5 @@ __all__ = [
     "setup",
     "setup_ensemble",
     "setup_scene",
+    "studies",
 ]

@@ -12,7 +12,7 @@ from typing import NamedTuple
 
 import jax.numpy as jnp
 
-from .kernel import nominal_h
+from jaxsph.physics.kernel import nominal_h
 
 
 class ConfigError(ValueError):
@@ -65,7 +65,7 @@ class Config:
     - ``thermostat``: apply the scaling thermostat of Eq. 14 at every sync point (False).
     - ``thermostat_tau``: Berendsen relaxation time τ_T of the thermostat (None: the paper's
       scaling thermostat; 0 is the same). Per step λ² = 1 + min(Δt/τ_T, 1)(T0/T_bar - 1), so
-      τ_T ≤ Δt is Eq. 14 to rounding (:mod:`jaxsph.thermostat`).
+      τ_T ≤ Δt is Eq. 14 to rounding (:mod:`jaxsph.physics.thermostat`).
     - ``quench_from``, ``quench_time``, ``quench_exponential``: a finite quench, the target
       T0(t) going from ``quench_from`` T_s (None: no schedule, the constant T0) to ``T0`` over
       τ_q = ``quench_time`` (> 0 with a schedule), linearly (T0 reached at t = τ_q) or, with
@@ -80,7 +80,7 @@ class Config:
       is then exactly −∇ of the energy; False is Gadget-4's, 8% of max |F| off at N_ngb = 40).
     - ``cohesion_range``: λ of the Nugent & Posch (2000) split (1.0: the paper's model, no
       extra pass). λ > 1 takes the cohesive −aρ² of Eq. 11 and −aρ of Eq. 12 from a density
-      ρ̄ summed with support H = λ h, in Lagrangian form (:mod:`jaxsph.cohesion`); the
+      ρ̄ summed with support H = λ h, in Lagrangian form (:mod:`jaxsph.physics.cohesion`); the
       neighbour list then reaches λ times farther (λ^d times the pairs in every pass).
 
     **Time integration** (Eq. 13):
@@ -106,26 +106,26 @@ class Config:
       fraction of the converged mean h, in (0, ``skin``]; it is re-compacted from the standing
       list (one gather) whenever two particles may have closed this gap. None: one level,
       the compact list keeps the skin, no standing list is held and the cell search writes
-      the lists itself (:mod:`jaxsph.cell_fill`, the least memory); every refresh is a cell
-      search. A two-level run whose lists the memory guard refuses is set up with one level
+      the lists itself (:mod:`jaxsph.neighbours.cell_fill`, the least memory); every refresh is a
+      cell search. A two-level run whose lists the memory guard refuses is set up with one level
       instead, with a warning.
       With the cohesion option the skin is λ^d times this (at most ``skin``): a compaction
       of its long list costs about λ^d times more, the skin's extra pairs relatively less
       (liquid slabs, per step: 1.37x in 2D with λ = 2, 1.03x in 3D with λ = 1.5).
-      See :mod:`jaxsph.neighbours`.
+      See :mod:`jaxsph.neighbours.lists`.
     - ``capacity_multiplier`` (1.15): neighbour capacity over the measured maximum.
     - ``neighbour_blocks`` (3): at most this many row blocks of different widths in the
       neighbour list, particles sorted by neighbour count (a liquid and its vapour differ by a
       factor of up to 30); 1 pads every row to the largest count. See
-      :mod:`jaxsph.neighbours` for the planning rule.
+      :mod:`jaxsph.neighbours.lists` for the planning rule.
     - ``memory_limit_gb`` (None: the available memory, a GPU's own): a run whose neighbour
       lists and state are estimated to need more is refused with a one-line error before it
-      allocates (:mod:`jaxsph.memory`); the glass builder, growth, restarts and ensembles
+      allocates (:mod:`jaxsph.engine.memory`); the glass builder, growth, restarts and ensembles
       are checked the same way.
 
     **Devices**:
     - ``devices`` (0: all local devices): how many of this process's devices a batched
-      sweep's ensemble is sharded over (:class:`jaxsph.ensemble.Ensemble`); single runs use
+      sweep's ensemble is sharded over (:class:`jaxsph.engine.ensemble.Ensemble`); single runs use
       one device.
     """
 

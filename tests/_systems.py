@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from jaxsph import integrate
+import jaxsph
 from jaxsph.config import Config
 from jaxsph.scenes.lattice import lattice
 
@@ -20,7 +20,7 @@ def setup_system(
     if vel_amp:
         vel = np.random.default_rng(seed + 7).normal(0.0, vel_amp, pos.shape)
         vel -= vel.mean(axis=0)
-    return integrate.setup(cfg, pos, rho0 / n, vel=vel, T=T, u=u)
+    return jaxsph.setup(cfg, pos, rho0 / n, vel=vel, T=T, u=u)
 
 
 def set_args(base: dict, **changes) -> list:

@@ -11,7 +11,7 @@ from jaxsph.analysis import (
     phase_stats,
     rho_threshold,
 )
-from jaxsph.report import diagnostics
+from jaxsph.drivers.report import diagnostics
 
 
 def test_threshold_and_labels():

@@ -8,10 +8,13 @@ import numpy as np
 import pytest
 from jax.tree_util import tree_leaves as leaves
 
-from jaxsph import density, forces, integrate, run
+import jaxsph
 from jaxsph.config import Config
+from jaxsph.drivers import run
 from jaxsph.io import save_checkpoint
-from jaxsph.neighbours import Block, NeighbourBuilder, NeighbourSpec, PairList, plan_blocks
+from jaxsph.neighbours.lists import NeighbourBuilder, NeighbourSpec, plan_blocks
+from jaxsph.neighbours.pairs import Block, PairList
+from jaxsph.physics import density, forces
 from jaxsph.scenes.lattice import slab
 
 CFG = Config(dim=2, n_ngb=30, T0=0.8, thermostat=True, dt_max=2e-3, neighbour_blocks=3)
@@ -65,7 +68,7 @@ def test_plan_headroom_in_counts_and_in_rows():
 @pytest.fixture(scope="module")
 def two_phase():
     pos = slab(1000, 2)
-    sim, carry = integrate.setup(CFG, pos, 0.5 / len(pos), T=0.8)
+    sim, carry = jaxsph.setup(CFG, pos, 0.5 / len(pos), T=0.8)
     return sim, carry
 
 
@@ -127,7 +130,7 @@ def test_passes_swept_in_pieces_equal_whole_blocks(two_phase, monkeypatch):
     overlapping the one before it: the same per-row arithmetic, and the same gradient."""
     import jax
 
-    from jaxsph import neighbours
+    from jaxsph.neighbours.lists import lists as neighbours
 
     sim, carry = two_phase
     s, pairs = carry.state, carry.nbrs.pairs
@@ -167,11 +170,11 @@ def test_too_small_blocks_are_redone_to_the_ample_run(trouble, two_phase):
         blocks = ((rows, 12), *rest)
     else:  # too few wide rows: vapour particles spill into the narrow block
         blocks = ((sim.n - sum(r for r, _ in rest) - 4, width), *rest)
-    small = integrate.Simulation(CFG, sim.spec.grown(blocks=blocks), sim.n)
+    small = jaxsph.Simulation(CFG, sim.spec.grown(blocks=blocks), sim.n)
     small_carry = carry._replace(nbrs=small.fresh_neighbours(carry.state))
     assert bool(small_carry.nbrs.overflow)  # really too small
-    sim_a, ample = integrate.advance(sim, carry, 0.01)
-    sim_s, redone = integrate.advance(small, small_carry, 0.01)
+    sim_a, ample = jaxsph.advance(sim, carry, 0.01)
+    sim_s, redone = jaxsph.advance(small, small_carry, 0.01)
     assert int(redone.state.step) == int(ample.state.step) > 10
     assert sim_s.spec.slots(sim.n) < 0.6 * sim.n * sim_s.spec.k_max  # re-planned, not padded
     # the redo loses no pair: equal to the ample run up to roundoff (1e-12 on O(1) fields)

@@ -1,4 +1,4 @@
-"""One-level lists filled straight from the cell search (jaxsph/cell_fill.py).
+"""One-level lists filled straight from the cell search (jaxsph/neighbours/cell_fill.py).
 
 Checked against a brute-force all-pairs search: every row holds exactly the particles with
 r_ij < max(K_i, K_j) (K: the list's keep radius), in two phases whose radii differ by 2.7x, in
@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 
 import jaxsph
-from jaxsph.cell_fill import fill_lists, list_counts
-from jaxsph.cell_search import plan_grid
-from jaxsph.neighbours import NeighbourSpec, plan_blocks
+from jaxsph.neighbours.cell_fill import fill_lists, list_counts
+from jaxsph.neighbours.cell_search import plan_grid
+from jaxsph.neighbours.lists import NeighbourSpec, plan_blocks
 
 
 def _brute(pos, radius, box):

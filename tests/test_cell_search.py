@@ -12,9 +12,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxsph import cell_search
 from jaxsph.config import Config
-from jaxsph.neighbours import minimum_image
+from jaxsph.neighbours.lists import cell_search, minimum_image
 
 from ._systems import setup_system
 

@@ -14,10 +14,10 @@ import pytest
 
 import jaxsph
 from jaxsph import scenes
-from jaxsph.cli import ProgressLine, build_parser, main, read_toml
+from jaxsph.drivers.cli import ProgressLine, build_parser, main, read_toml
+from jaxsph.drivers.run import output_times
+from jaxsph.engine.memory import FIXED_BYTES
 from jaxsph.io import list_snapshots, read_series, read_snapshot
-from jaxsph.memory import FIXED_BYTES
-from jaxsph.run import output_times
 
 from ._systems import set_args
 
@@ -133,7 +133,7 @@ def test_unknown_key_suggests_the_closest(args, closest, tmp_path, capsys):
 def test_an_unknown_key_or_preset_is_refused_before_jax_is_imported(tmp_path):
     program = (
         "import sys\n"
-        "from jaxsph.cli import main\n"
+        "from jaxsph.drivers.cli import main\n"
         "rc = main(['run', 'spinodal', '--set', 'nosuchkey=1'])\n"
         "rc2 = main(['run', 'spinodal', '--preset', 'nosuchpreset'])\n"
         "print(rc, rc2, 'jax' in sys.modules)\n"

@@ -1,4 +1,4 @@
-"""The cohesion option (``Config.cohesion_range``, jaxsph.cohesion; Nugent & Posch 2000).
+"""The cohesion option (``Config.cohesion_range``, jaxsph.physics.cohesion; Nugent & Posch 2000).
 
 The force of the option is -grad of the energy: tests/test_force_gradient.py
 (``test_cohesive_force_is_minus_energy_gradient``). Here: energy conservation of a run, the
@@ -11,12 +11,14 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxsph import cohesion, eos, forces, integrate, sizing
+import jaxsph
 from jaxsph.config import Config, ConfigError
-from jaxsph.ensemble import Ensemble, ensemble_params
-from jaxsph.neighbours import minimum_image
+from jaxsph.core.state import internal_energy_total, kinetic_energy
+from jaxsph.engine import sizing
+from jaxsph.engine.ensemble import Ensemble, ensemble_params
+from jaxsph.neighbours.lists import minimum_image
+from jaxsph.physics import cohesion, eos, forces
 from jaxsph.scenes.lattice import lattice
-from jaxsph.state import internal_energy_total, kinetic_energy
 
 from ._systems import setup_system
 
@@ -46,7 +48,9 @@ def _energy_error(sim, carry, dt, t_end=0.1, chunk=50):
     err, target = 0.0, jnp.asarray(t_end)
     for _ in range(round(t_end / dt / chunk)):
         carry = sim.chunk_fn(chunk)(carry, params, target)
-        assert int(carry.status.code) == 0 and not bool(integrate.neighbour_trouble(carry.nbrs))
+        assert int(carry.status.code) == 0 and not bool(
+            jaxsph.engine.step.neighbour_trouble(carry.nbrs)
+        )
         s = carry.state
         err = max(err, abs(float(kinetic_energy(s) + internal_energy_total(s)) - E0) / abs(E0))
     assert abs(float(s.time) - t_end) < 1e-12
@@ -110,7 +114,7 @@ def test_short_list_for_the_hydro_passes():
     carry = jax.jit(lambda c: sim.run_steps(c, sim.cfg.params(), 100))(carry)
     nbrs, s = carry.nbrs, carry.state
     assert int(nbrs.n_compactions) + int(nbrs.n_rebuilds) >= 2
-    assert not bool(integrate.neighbour_trouble(nbrs))
+    assert not bool(jaxsph.engine.step.neighbour_trouble(nbrs))
     pos, h, n = np.asarray(s.pos), np.asarray(s.h), sim.n
     d = np.asarray(minimum_image(pos[:, None, :] - pos[None, :, :], sim.cfg.box))
     r = np.sqrt(np.sum(d**2, axis=2))
@@ -125,8 +129,10 @@ def test_short_list_for_the_hydro_passes():
     assert ratio < 0.4
     # the rates: short list (the engine) against one long list for every pass
     p = sim.cfg.params()
-    a = integrate.initial_rates(sim.cfg, s, nbrs, p)
-    b = integrate.initial_rates(sim.cfg, s, nbrs._replace(short=None, short_counts=None), p)
+    a = jaxsph.engine.step.initial_rates(sim.cfg, s, nbrs, p)
+    b = jaxsph.engine.step.initial_rates(
+        sim.cfg, s, nbrs._replace(short=None, short_counts=None), p
+    )
     for x, y in ((a.acc, b.acc), (a.dudt, b.dudt), (a.drho_dt, b.drho_dt), (a.vsig, b.vsig)):
         assert float(jnp.max(jnp.abs(x - y))) < 1e-12 * float(jnp.max(jnp.abs(y)))
 
@@ -222,8 +228,8 @@ def test_float32_run_with_cohesion():
     """λ = 2 in float32: set-up and a few steps, healthy and finite."""
     cfg = Config(dim=2, n_ngb=N_NGB, cohesion_range=2.0, thermostat=True, T0=1.2, dt_max=1e-3)
     pos = lattice(16, 2, jitter=0.2, seed=1)
-    sim, carry = integrate.setup(cfg, pos, 0.5 / len(pos), T=1.2, dtype=jnp.float32)
-    sim, carry = integrate.advance(sim, carry, 3e-3)
+    sim, carry = jaxsph.setup(cfg, pos, 0.5 / len(pos), T=1.2, dtype=jnp.float32)
+    sim, carry = jaxsph.advance(sim, carry, 3e-3)
     s = carry.state
     assert s.rho_coh.dtype == jnp.float32 and int(s.step) == 3
     assert bool(jnp.all(jnp.isfinite(s.acc))) and abs(float(jnp.mean(s.T)) - 1.2) < 1e-5
@@ -246,8 +252,8 @@ def test_a_support_beyond_half_the_box_is_refused_and_flagged_by_the_step_check(
     with one line. The step's own check (``step.failure_checks``, run after every step)
     passes the start and flags (errors.SUPPORT) exactly the particle whose h is raised to
     0.34 L. A run driven to that point is not tested here."""
-    from jaxsph import errors, step
-    from jaxsph.api import setup_scene
+    from jaxsph.engine import errors, step
+    from jaxsph.scenes.start import setup_scene
 
     kw = dict(dim=2, n=1000, rho_liq=1.4573, rho_vap=0.0717)
     with pytest.raises(ConfigError, match="reaches half the box") as err:

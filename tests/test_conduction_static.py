@@ -5,9 +5,10 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxsph import eos, integrate
+import jaxsph
 from jaxsph.analysis import binned_profile, conduction_profile
 from jaxsph.config import Config
+from jaxsph.physics import eos
 from jaxsph.scenes.glass import glass
 from jaxsph.scenes.lattice import lattice
 
@@ -26,9 +27,9 @@ def _static_run(thermostat, t_end=1.0, kappa=0.01, dt_max=5e-3):
         dt_max=dt_max,
         kappa=kappa,
     )
-    sim, carry = integrate.setup(cfg, pos, rho0 / n, u=jnp.asarray(u))
+    sim, carry = jaxsph.setup(cfg, pos, rho0 / n, u=jnp.asarray(u))
     s0 = carry.state
-    sim, carry = integrate.advance(sim, carry, t_end)
+    sim, carry = jaxsph.advance(sim, carry, t_end)
     return s0, carry.state
 
 
@@ -84,7 +85,7 @@ def test_conduction_integration_is_second_order_in_dt():
     n, rho0 = len(pos), 1.5
     u = eos.internal_energy(np.where(pos[:, 0] < 0.5, 0.8, 1.0), rho0, 2.0, 1.0)
     cfg = Config(dim=2, n_ngb=24, fixed_particles=True, fixed_dt=True, dt_max=0.08)
-    sim, carry = integrate.setup(cfg, pos, rho0 / n, u=jnp.asarray(u))
+    sim, carry = jaxsph.setup(cfg, pos, rho0 / n, u=jnp.asarray(u))
     params, t_end = cfg.params(), 0.32
     chunk = sim.chunk_fn(160)  # one compiled chunk; steps past t_end are skipped
     u_end = {}

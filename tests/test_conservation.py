@@ -4,8 +4,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxsph import forces
 from jaxsph.config import Config
+from jaxsph.physics import forces
 
 from ._systems import setup_system
 
@@ -15,7 +15,7 @@ def _rates(cfg, carry, vel_amp, seed=3):
     rng = np.random.default_rng(seed)
     # a rough temperature field and random velocities make every term work
     T = s.T * (1 + 0.2 * rng.uniform(-1, 1, s.T.shape))
-    from jaxsph import eos
+    from jaxsph.physics import eos
 
     P = eos.pressure(s.rho, T, cfg.a, cfg.b, cfg.k_B)
     c = eos.sound_speed(s.rho, T, cfg.a, cfg.b, cfg.k_B)

@@ -9,9 +9,10 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxsph import density, integrate, kernel
+import jaxsph
 from jaxsph.config import Config
-from jaxsph.neighbours import pair_separations
+from jaxsph.neighbours.pairs import pair_separations
+from jaxsph.physics import density, kernel
 
 from ._systems import setup_system
 
@@ -109,7 +110,7 @@ def test_linearised_step_density_matches_exact_summation():
     # random flow, 40 steps of Δt_max
     cfg = CONFIGS[2]
     sim, carry = setup_system(cfg, SIZES[2][0], T=0.8, vel_amp=0.3, jitter=0.3)
-    sim, carry = integrate.advance(sim, carry, 0.02)
+    sim, carry = jaxsph.advance(sim, carry, 0.02)
     s, (idx, mask) = carry.state, carry.nbrs.pairs.padded()
     _, r2 = pair_separations(s.pos, idx, 1.0)
     exact, _ = density.summation(r2, mask, s.mass, idx, s.h, 2)

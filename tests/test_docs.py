@@ -6,8 +6,10 @@ from pathlib import Path
 
 import pytest
 
-from jaxsph import docs_reference, run, scenes
+from jaxsph import keys, scenes
 from jaxsph.config import Config
+from jaxsph.drivers import reference as docs_reference
+from jaxsph.drivers import run
 
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs"
@@ -27,7 +29,8 @@ PAGES = (
 def test_configuration_page_is_what_the_code_generates():
     committed = (DOCS / "configuration.md").read_text(encoding="utf-8")
     assert committed == docs_reference.configuration_markdown(), (
-        "docs/configuration.md is stale: run python -m jaxsph.docs_reference docs/configuration.md"
+        "docs/configuration.md is stale: run "
+        "python -m jaxsph.drivers.reference docs/configuration.md"
     )
 
 
@@ -36,9 +39,9 @@ def test_every_key_is_documented_and_no_stale_key_is():
     scene_keys = set()
     for name in scenes.scene_names():
         scene_keys |= set(scenes.get_scene(name).allowed_keys()) - fields
-    assert set(docs_reference.CONFIG_DOCS) == fields
-    assert set(docs_reference.SCENE_DOCS) == scene_keys
-    assert all(allowed and meaning for allowed, meaning in docs_reference.KEY_DOCS.values())
+    assert set(keys.CONFIG_DOCS) == fields
+    assert set(keys.SCENE_DOCS) == scene_keys
+    assert all(allowed and meaning for allowed, meaning in keys.KEY_DOCS.values())
 
 
 def test_series_page_names_every_column_of_every_scene():
@@ -73,11 +76,11 @@ def test_equations_page_has_the_sections_the_code_cites():
 
 
 def test_a_mistyped_key_gets_the_closest_known_keys():
-    known = docs_reference.KEY_DOCS
-    assert docs_reference.suggest("kapa", known)[0] == "kappa"
-    assert docs_reference.suggest("N_NGB", known)[0] == "n_ngb"
-    assert docs_reference.suggest("zzzzzz", known) == []
-    message = docs_reference.unknown_key_message("tend", "3", "scene spinodal", known)
+    known = keys.KEY_DOCS
+    assert keys.suggest("kapa", known)[0] == "kappa"
+    assert keys.suggest("N_NGB", known)[0] == "n_ngb"
+    assert keys.suggest("zzzzzz", known) == []
+    message = keys.unknown_key_message("tend", "3", "scene spinodal", known)
     assert "did you mean t_end" in message and "\n" not in message
 
 

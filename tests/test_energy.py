@@ -5,9 +5,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxsph import integrate
+import jaxsph
 from jaxsph.config import Config
-from jaxsph.state import internal_energy_total, kinetic_energy
+from jaxsph.core.state import internal_energy_total, kinetic_energy
 
 from ._systems import setup_system
 
@@ -21,7 +21,7 @@ def _run(dt, t_end=0.25, n_out=5):
     p0 = np.asarray(jnp.sum(s0.mass[:, None] * s0.vel, axis=0))
     err = 0.0
     for k in range(n_out):
-        sim, carry = integrate.advance(sim, carry, t_end * (k + 1) / n_out)
+        sim, carry = jaxsph.advance(sim, carry, t_end * (k + 1) / n_out)
         s = carry.state
         err = max(err, abs(float(kinetic_energy(s) + internal_energy_total(s)) - E0) / abs(E0))
     s = carry.state

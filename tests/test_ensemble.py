@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 import jaxsph
-from jaxsph import ensemble, integrate
 from jaxsph.config import Config, ConfigError
+from jaxsph.engine import ensemble
 from jaxsph.scenes.lattice import lattice
 
 CFG = Config(dim=2, n_ngb=20, T0=0.8, thermostat=True, dt_max=1e-3)
@@ -19,8 +19,8 @@ def _pos(seed):
 
 
 def _single(cfg, pos, T):
-    sim, carry = integrate.setup(cfg, pos, 0.5 / len(pos), T=T)
-    return integrate.advance(sim, carry, T_END)[1]
+    sim, carry = jaxsph.setup(cfg, pos, 0.5 / len(pos), T=T)
+    return jaxsph.advance(sim, carry, T_END)[1]
 
 
 def _close(member, single):
@@ -59,12 +59,12 @@ def test_batch_over_initial_states_survives_an_overflow():
     ens, carry = ensemble.setup_ensemble(cfg, pos, mass, u=u)
     small = ensemble.Ensemble(cfg, ens.spec.grown(k_max=8, blocks=()), ens.n, 2)
     carry = carry._replace(nbrs=small.fresh_neighbours(carry))
-    assert bool(np.any(np.asarray(integrate.neighbour_trouble(carry.nbrs))))
+    assert bool(np.any(np.asarray(jaxsph.engine.step.neighbour_trouble(carry.nbrs))))
     grown, out = ensemble.advance_ensemble(small, carry, ensemble.ensemble_params(cfg, 2), 0.1)
     assert grown.spec.k_max > 8
     for b in range(2):
-        sim, single = integrate.setup(cfg, pos[b], mass, u=u[b])
-        _close(ensemble.member(out, b), integrate.advance(sim, single, 0.1)[1])
+        sim, single = jaxsph.setup(cfg, pos[b], mass, u=u[b])
+        _close(ensemble.member(out, b), jaxsph.advance(sim, single, 0.1)[1])
 
 
 def test_batched_branches_are_conds_not_selects():
@@ -90,7 +90,7 @@ def test_gradient_of_each_member_equals_the_single_gradient():
         params = ensemble.ensemble_params(cfg, 2, kappa=k)
         return jnp.sum(jnp.var(ens.run_steps(carry, params, 20).state.T, axis=1))
 
-    sim, single = integrate.setup(cfg, pos, 0.5 / len(pos), u=u)
+    sim, single = jaxsph.setup(cfg, pos, 0.5 / len(pos), u=u)
 
     def alone(k):
         return jnp.var(sim.run_steps(single, cfg.params()._replace(kappa=k), 20).state.T)

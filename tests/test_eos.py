@@ -4,7 +4,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxsph import eos
+from jaxsph.physics import eos
 
 A, B, K = 2.0, 0.5, 1.0
 

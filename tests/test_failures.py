@@ -7,8 +7,10 @@ start's Eq. 13 criterion. The NaN and temperature checks do not depend on how Δ
 import jax.numpy as jnp
 import pytest
 
-from jaxsph import errors, integrate, timestep
+import jaxsph
 from jaxsph.config import Config
+from jaxsph.engine import errors
+from jaxsph.physics import timestep
 
 from ._systems import setup_system
 
@@ -70,7 +72,7 @@ def test_advance_raises_with_step_time_and_particles(system):
     s = carry.state
     u = s.u.at[5].set(-2.0 * s.rho[5] - 0.5)
     with pytest.raises(errors.SimulationError) as e:
-        integrate.advance(sim, carry._replace(state=s._replace(u=u)), 0.01, steps_per_chunk=CHUNK)
+        jaxsph.advance(sim, carry._replace(state=s._replace(u=u)), 0.01, steps_per_chunk=CHUNK)
     assert e.value.step == 1 and 5 in e.value.particles and "t = " in str(e.value)
 
 
@@ -100,5 +102,5 @@ def test_a_forced_step_overtaken_by_the_flow_stops_the_run_with_a_good_state(sys
     assert int(out.state.step) == int(out.status.step) - 1
     assert bool(jnp.all(jnp.isfinite(out.state.u))) and _criterion(sim, out) >= dt
     with pytest.raises(errors.SimulationError, match="fixed_dt") as e:
-        integrate.advance(sim, carry, 1.0, steps_per_chunk=CHUNK)
+        jaxsph.advance(sim, carry, 1.0, steps_per_chunk=CHUNK)
     assert e.value.step == int(out.status.step)

@@ -1,11 +1,11 @@
-"""optax fits on top of the differentiable run recover known parameters (jaxsph.fitting)."""
+"""optax fits on top of the differentiable run recover known parameters (jaxsph.studies.fitting)."""
 
 import jax
 import numpy as np
 import pytest
 
 import jaxsph
-from jaxsph import fitting
+from jaxsph.studies import fitting
 
 N_STEPS = 196  # a perfect square: rollout's sqrt(n) chunks then have no ragged tail to compile
 

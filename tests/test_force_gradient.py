@@ -17,8 +17,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxsph import density, eos, forces, integrate, kernel
+import jaxsph
 from jaxsph.config import Config, ConfigError
+from jaxsph.physics import density, eos, forces, kernel
 from jaxsph.scenes.lattice import lattice
 
 T_INIT = 1.5
@@ -116,7 +117,7 @@ def _system(dim):
         )  # fmt: skip
         pos = lattice(n_side, dim, jitter=0.15, seed=1)
         try:
-            _SYSTEMS[dim] = (cfg, *integrate.setup(cfg, pos, 0.5 / len(pos), T=T_INIT))
+            _SYSTEMS[dim] = (cfg, *jaxsph.setup(cfg, pos, 0.5 / len(pos), T=T_INIT))
         except ConfigError as err:
             _SYSTEMS[dim] = err
     if isinstance(_SYSTEMS[dim], ConfigError):
@@ -217,10 +218,10 @@ def _cohesive_energy_and_gradient(x, h, slope, C, mass, eps, eps_coh, box, n_ngb
 
 @pytest.mark.parametrize("dim", [2, pytest.param(3, marks=pytest.mark.slow)])
 def test_cohesive_force_is_minus_energy_gradient(dim):
-    """With cohesion_range = λ = 2 (jaxsph.cohesion) the force, the grad-h terms with the
+    """With cohesion_range = λ = 2 (jaxsph.physics.cohesion) the force, the grad-h terms with the
     thermal pressure plus the long-range and zeta terms, is -dU/dx of the energy built here
     independently, H = λ h(x) differentiated through the h solve (bias correction on)."""
-    from jaxsph import cohesion
+    from jaxsph.physics import cohesion
 
     n_side, n_ngb = COHESION_SYSTEMS[dim]
     cfg = Config(
@@ -228,7 +229,7 @@ def test_cohesive_force_is_minus_energy_gradient(dim):
         h_tol=1e-13, cohesion_range=LAMBDA,
     )  # fmt: skip
     pos = lattice(n_side, dim, jitter=0.15, seed=1)
-    sim, carry = integrate.setup(cfg, pos, 0.5 / len(pos), T=T_INIT)
+    sim, carry = jaxsph.setup(cfg, pos, 0.5 / len(pos), T=T_INIT)
     s, p = carry.state, cfg.params()
     dens = _solve(cfg, sim, carry, s.pos, s.h)
     assert float(jnp.max(dens.residual)) < 1e-13

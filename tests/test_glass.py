@@ -8,7 +8,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxsph.neighbours import NeighbourBuilder
+from jaxsph.neighbours.lists import NeighbourBuilder
 from jaxsph.scenes import glass as g
 from jaxsph.scenes.lattice import lattice
 

@@ -9,10 +9,11 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxsph import errors, integrate
+import jaxsph
 from jaxsph.config import Config, ConfigError
-from jaxsph.differentiable import check, healthy, rollout
-from jaxsph.state import kinetic_energy
+from jaxsph.core.state import kinetic_energy
+from jaxsph.engine import errors
+from jaxsph.engine.differentiable import check, healthy, rollout
 
 from ._systems import jittered, setup_system
 
@@ -52,7 +53,7 @@ def _problem():
     T = T0 + DT_AMP * np.sin(2 * np.pi * pos[:, 1])
     vel = np.random.default_rng(5).normal(0.0, 0.05, pos.shape)
     vel -= vel.mean(axis=0)
-    sim, carry = integrate.setup(cfg, pos, RHO0 / len(pos), vel=vel, T=T)
+    sim, carry = jaxsph.setup(cfg, pos, RHO0 / len(pos), vel=vel, T=T)
     return cfg, sim, carry
 
 
@@ -168,7 +169,7 @@ def test_compiled_out_parameters_refuse_to_be_differentiated():
     cfg, sim, carry = _problem()
 
     def run(c, which):
-        s = integrate.Simulation(c, sim.spec, sim.n)
+        s = jaxsph.Simulation(c, sim.spec, sim.n)
         p0 = c.params()
 
         def f(x):

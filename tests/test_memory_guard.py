@@ -12,14 +12,14 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxsph import cell_fill, cell_search, memory
-from jaxsph.cli import main
 from jaxsph.config import Config, ConfigError
-from jaxsph.ensemble import setup_ensemble
-from jaxsph.neighbours import NeighbourBuilder, plan_blocks
+from jaxsph.drivers.cli import main
+from jaxsph.engine import memory
+from jaxsph.engine.ensemble import setup_ensemble
+from jaxsph.engine.simulation import setup
+from jaxsph.neighbours.lists import NeighbourBuilder, cell_fill, cell_search, plan_blocks
 from jaxsph.scenes.collision import two_slabs
 from jaxsph.scenes.glass import relax_glass
-from jaxsph.simulation import setup
 
 from ._systems import set_args
 

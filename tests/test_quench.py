@@ -7,10 +7,10 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxsph import integrate
+import jaxsph
 from jaxsph.config import Config, ConfigError
-from jaxsph.differentiable import healthy, rollout
-from jaxsph.thermostat import mean_temperature, target_temperature
+from jaxsph.engine.differentiable import healthy, rollout
+from jaxsph.physics.thermostat import mean_temperature, target_temperature
 
 from ._systems import setup_system
 
@@ -47,7 +47,7 @@ def test_tau_at_or_below_dt_is_the_scaling_thermostat(tau_factor):
     cfg, sim, carry = _dynamic()
     ref = sim.run_steps(carry, cfg.params(), 30)
     bcfg = cfg.replace(thermostat_tau=tau_factor * DT)
-    bsim = integrate.Simulation(bcfg, sim.spec, sim.n)
+    bsim = jaxsph.Simulation(bcfg, sim.spec, sim.n)
     out = bsim.run_steps(carry, bcfg.params(), 30)
     assert int(out.status.code) == 0 and int(ref.status.code) == 0
     for field in ("u", "T", "pos", "vel"):
@@ -56,7 +56,7 @@ def test_tau_at_or_below_dt_is_the_scaling_thermostat(tau_factor):
         assert np.max(np.abs(a - b)) < 1e-12 * scale, field
     # and the schedule changes the run: τ_T = 10 Δt no longer holds T_bar at T0 every step
     lcfg = cfg.replace(thermostat_tau=10 * DT)
-    lag = integrate.Simulation(lcfg, sim.spec, sim.n).run_steps(carry, lcfg.params(), 30)
+    lag = jaxsph.Simulation(lcfg, sim.spec, sim.n).run_steps(carry, lcfg.params(), 30)
     assert abs(float(mean_temperature(lag.state.T, lag.state.mass)) - 1.3) > 1e-6
 
 
@@ -71,7 +71,7 @@ def _static(**changes):
     pos = np.stack(np.meshgrid(*[(np.arange(n_side) + 0.5) / n_side] * 2, indexing="ij"), -1)
     pos = pos.reshape(-1, 2)
     T = 1.3 + 0.1 * np.sin(2 * np.pi * pos[:, 0])
-    sim, carry = integrate.setup(cfg, pos, 0.5 / len(pos), T=T)
+    sim, carry = jaxsph.setup(cfg, pos, 0.5 / len(pos), T=T)
     return cfg, sim, carry
 
 

@@ -108,7 +108,7 @@ def _script():
 
 @pytest.mark.slow  # 13 s; benchmarks/reproduce.py --scale tiny runs the same
 def test_tiny_run_is_an_ordinary_run_directory(tmp_path):
-    from jaxsph import report, run
+    from jaxsph.drivers import report, run
 
     assert _script().main(["--scale", "tiny", "--out", str(tmp_path), "--only", "sd_T0.80_nt"]) == 0
     where = tmp_path / "sd_T0.80_nt"

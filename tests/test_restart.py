@@ -8,9 +8,11 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxsph import errors, integrate, scenes
-from jaxsph.cli import main
-from jaxsph.errors import SimulationError
+import jaxsph
+from jaxsph import scenes
+from jaxsph.drivers.cli import main
+from jaxsph.engine import errors
+from jaxsph.engine.errors import SimulationError
 from jaxsph.io import list_snapshots, read_series, read_snapshot
 
 from ._systems import set_args
@@ -107,9 +109,9 @@ def test_a_failed_h_solve_is_redone_with_larger_lists(monkeypatch):
     never failed, and other failures are raised at once."""
     scene = scenes.get_scene("spinodal")
     data = scene.build(scenes.resolve(scene, {**TINY, "t_end": 4e-3}))
-    sim, carry = integrate.setup(data.config, data.pos, data.mass, T=data.T)
-    _, plain = integrate.advance(sim, carry, 2e-3)
-    real = integrate.Simulation.chunk_fn
+    sim, carry = jaxsph.setup(data.config, data.pos, data.mass, T=data.T)
+    _, plain = jaxsph.advance(sim, carry, 2e-3)
+    real = jaxsph.Simulation.chunk_fn
     specs = []
 
     def failing_once(code):
@@ -127,8 +129,8 @@ def test_a_failed_h_solve_is_redone_with_larger_lists(monkeypatch):
 
         return chunk_fn
 
-    monkeypatch.setattr(integrate.Simulation, "chunk_fn", failing_once(errors.H_SOLVE))
-    new_sim, new_carry = integrate.advance(sim, carry, 2e-3)
+    monkeypatch.setattr(jaxsph.Simulation, "chunk_fn", failing_once(errors.H_SOLVE))
+    new_sim, new_carry = jaxsph.advance(sim, carry, 2e-3)
     assert specs[0] == sim.spec and specs[1] == new_sim.spec
     assert new_sim.spec.k_max == math.ceil(1.25 * sim.spec.k_max)
     assert new_sim.spec.grid.cand_cap > sim.spec.grid.cand_cap  # and the search buffers
@@ -137,7 +139,7 @@ def test_a_failed_h_solve_is_redone_with_larger_lists(monkeypatch):
     np.testing.assert_allclose(new_carry.state.u, plain.state.u, rtol=1e-12)
 
     specs.clear()
-    monkeypatch.setattr(integrate.Simulation, "chunk_fn", failing_once(errors.TIMESTEP))
+    monkeypatch.setattr(jaxsph.Simulation, "chunk_fn", failing_once(errors.TIMESTEP))
     with pytest.raises(SimulationError):
-        integrate.advance(sim, carry, 2e-3)
+        jaxsph.advance(sim, carry, 2e-3)
     assert len(specs) == 1  # other failures are not retried

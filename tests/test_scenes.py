@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import jaxsph
-from jaxsph import integrate, presets, scenes
+from jaxsph import presets, scenes
 from jaxsph.config import ConfigError
 from jaxsph.scenes import registry
 from jaxsph.scenes.conduction import step_temperature
@@ -202,7 +202,7 @@ def test_quench_sweep_members_default_to_four_of_the_papers_T0s():
 def _setup(name, **changes):
     scene = scenes.get_scene(name)
     data = scene.build(scenes.resolve(scene, {**TINY, **changes}))
-    sim, carry = integrate.setup(data.config, data.pos, data.mass, u=data.u, T=data.T)
+    sim, carry = jaxsph.setup(data.config, data.pos, data.mass, u=data.u, T=data.T)
     return data, carry.state
 
 

@@ -97,7 +97,7 @@ def test_batched_sweep_uses_every_local_device(tmp_path):
 
     def cli(*extra):
         return subprocess.run(
-            [sys.executable, "-m", "jaxsph.cli", "run", *sweep, *extra],
+            [sys.executable, "-m", "jaxsph.drivers.cli", "run", *sweep, *extra],
             env=env,
             capture_output=True,
             text=True,

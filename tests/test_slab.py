@@ -10,8 +10,8 @@ from jaxsph import scenes
 from jaxsph.analysis import thermo
 from jaxsph.analysis.phases import bulk_phases, slab_interfaces
 from jaxsph.config import ConfigError
-from jaxsph.eos import pressure
-from jaxsph.kernel import volume_factor
+from jaxsph.physics.eos import pressure
+from jaxsph.physics.kernel import volume_factor
 from jaxsph.scenes import slab
 from jaxsph.scenes.lattice import coexisting_slab
 

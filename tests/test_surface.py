@@ -8,7 +8,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxsph import integrate, scenes
+import jaxsph
+from jaxsph import scenes
 from jaxsph.analysis.surface import (
     equimolar_radius,
     laplace_fit,
@@ -34,7 +35,7 @@ def _start(lam, jitter, vel_amp=0.0, n_side=20):
     vel = None
     if vel_amp:
         vel = np.random.default_rng(4).normal(0.0, vel_amp, pos.shape)
-    sim, carry = integrate.setup(cfg, pos, 0.5 / len(pos), T=0.9, vel=vel)
+    sim, carry = jaxsph.setup(cfg, pos, 0.5 / len(pos), T=0.9, vel=vel)
     return cfg, sim, carry.state
 
 
@@ -94,7 +95,7 @@ def test_stress_profile_integrates_to_the_box_tensor():
     params = scenes.resolve(scene, {"n": 600, "n_ngb": 20, "cohesion_range": 1.5})
     setup = scene.build(params)
     cfg = setup.config
-    sim, carry = integrate.setup(cfg, setup.pos, setup.mass, T=setup.T)
+    sim, carry = jaxsph.setup(cfg, setup.pos, setup.mass, T=setup.T)
     s = carry.state
     nbrs = sim.fresh_neighbours(s)
     S, _ = particle_stress(cfg, s, cfg.params(), nbrs)
@@ -176,10 +177,10 @@ def test_small_droplets_laplace_pressure_is_positive_and_falls_with_radius():
         )
         setup = scene.build(params)
         cfg = setup.config
-        sim, carry = integrate.setup(cfg, setup.pos, setup.mass, T=setup.T)
+        sim, carry = jaxsph.setup(cfg, setup.pos, setup.mass, T=setup.T)
         values = []
         for t in np.arange(0.05, 0.801, 0.05):
-            sim, carry = integrate.advance(sim, carry, float(t))
+            sim, carry = jaxsph.advance(sim, carry, float(t))
             s = carry.state
             if t > 0.4:
                 out = laplace_pressure(s.pos, s.rho, s.T, s.h, s.mass, rho_coh=s.rho_coh)

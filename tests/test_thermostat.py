@@ -5,9 +5,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxsph import integrate
+import jaxsph
 from jaxsph.config import Config
-from jaxsph.state import internal_energy_total, kinetic_energy
+from jaxsph.core.state import internal_energy_total, kinetic_energy
 
 from ._systems import setup_system
 
@@ -28,7 +28,7 @@ def test_thermostat_removes_the_heating_that_energy_conservation_predicts():
     for thermostat in (False, True):
         cfg, sim, carry = _system(thermostat)
         s0 = carry.state
-        sim, carry = integrate.advance(sim, carry, t_end)
+        sim, carry = jaxsph.advance(sim, carry, t_end)
         runs[thermostat] = (s0, carry.state)
     s0, s = runs[False]
     M = float(jnp.sum(s.mass))
@@ -60,7 +60,7 @@ def _errors_against_reference(thermostat, dts, dt_ref, t_end):
         # the step takes its Δt_max from params, the first step too (no hand-set state.dt)
         end = chunk(carry, params._replace(dt_max=jnp.asarray(dt)), jnp.asarray(t_end))
         assert int(end.status.code) == 0 and abs(float(end.state.time) - t_end) < 1e-12
-        assert not bool(integrate.neighbour_trouble(end.nbrs))
+        assert not bool(jaxsph.engine.step.neighbour_trouble(end.nbrs))
         out[dt] = end.state.u
     return np.array([float(jnp.max(jnp.abs(out[dt] - out[dt_ref]))) for dt in dts])
 

@@ -10,7 +10,7 @@ import pytest
 from jax.tree_util import tree_leaves as leaves
 
 from jaxsph.config import Config, ConfigError
-from jaxsph.neighbours import minimum_image
+from jaxsph.neighbours.lists import minimum_image
 
 from ._systems import setup_system
 

@@ -14,10 +14,10 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from .fits import FitResult
-from .lengths import length_shift
-from .phases import binned_profile
-from .thermo import binodal_curve, conduction_profile, critical_point, spinodal_curve
+from jaxsph.analysis.fits import FitResult
+from jaxsph.analysis.lengths import length_shift
+from jaxsph.analysis.phases import binned_profile
+from jaxsph.analysis.thermo import binodal_curve, conduction_profile, critical_point, spinodal_curve
 
 __all__ = [
     "plot_conduction_profiles",

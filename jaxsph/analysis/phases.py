@@ -16,7 +16,7 @@ import math
 
 import numpy as np
 
-from .thermo import gibbs
+from jaxsph.analysis.thermo import gibbs
 
 __all__ = [
     "binned_profile",
@@ -72,7 +72,7 @@ def demixing_markers(times, rho_max, xi_v, n_liq, n_vap, rho_c=2.0 / 3.0):
     - t_xi: the output time of the minimum of xi_v(t) over the outputs after t_D at which both
       phases exist (n_liq > 0 and n_vap > 0).
 
-    Either is NaN when never reached. The one definition used by :mod:`jaxsph.report` and
+    Either is NaN when never reached. The one definition used by :mod:`jaxsph.drivers.report` and
     :mod:`jaxsph.reproduction`.
     """
     t = np.asarray(times, dtype=np.float64)
@@ -189,7 +189,7 @@ def bulk_phases(
     - `n_bins`: bins of the profile that locates the interfaces (:func:`slab_interfaces`).
     - `a, b, k_B`: the vdW constants.
     - `rho_coh`: [N] the long-range density rho_bar of the cohesion option
-      (:mod:`jaxsph.cohesion`), or None (the paper's model). With it the chemical potential
+      (:mod:`jaxsph.physics.cohesion`), or None (the paper's model). With it the chemical potential
       takes its cohesive part from rho_bar, g(rho_i, T_i) + 2 a (rho_i - rho_bar_i) (the
       -2 a rho of g is the cohesive part), as ``P`` does in the engine.
 

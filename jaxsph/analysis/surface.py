@@ -1,15 +1,15 @@
 """Surface tension two ways: the pressure tensor of the SPH pair forces and Laplace's law.
 
 **Pressure tensor (mechanical route).** The engine's momentum equation (paper Eq. 6 with the
-grad-h terms, + the viscosity of Eq. 10, + the cohesion option's terms, :mod:`jaxsph.cohesion`)
-is a sum of central pair forces, m_i dv_i/dt = sum_j F_ij with
+grad-h terms, + the viscosity of Eq. 10, + the cohesion option's terms,
+:mod:`jaxsph.physics.cohesion`) is a sum of central pair forces, m_i dv_i/dt = sum_j F_ij with
 
     F_ij = -m_i m_j c_ij r_ij,     c_ij = A_i F(r, h_i) + A_j F(r, h_j) + Pi_ij F_bar_ij
                                           [- a (F(r, H_i) + F(r, H_j)) on the long list],
 
 A_i = f_i P_i / rho_i^2 (- a zeta_i with the option, P_i then the thermal part), r_ij = x_i - x_j
-and grad_i W_ij(h) = F(r, h) r_ij (:func:`jaxsph.kernel.f_grad`). c_ij = c_ji, so F_ji = -F_ij.
-The box-averaged (Irving–Kirkwood) pressure tensor is
+and grad_i W_ij(h) = F(r, h) r_ij (:func:`jaxsph.physics.kernel.f_grad`). c_ij = c_ji, so F_ji =
+-F_ij. The box-averaged (Irving–Kirkwood) pressure tensor is
 
     Pi_ab V = sum_i m_i v_ia v_ib + 1/2 sum_i sum_j r_ij,a F_ij,b,
 
@@ -40,10 +40,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .. import cohesion, eos, hydro, viscosity
-from ..forces import pair_geometry
-from ..kernel import volume_factor
-from ..neighbours import map_blocks, pair_separations, row_values
+from jaxsph.neighbours.pairs import map_blocks, pair_separations, row_values
+from jaxsph.physics import cohesion, eos, hydro, viscosity
+from jaxsph.physics.forces import pair_geometry
+from jaxsph.physics.kernel import volume_factor
 
 __all__ = [
     "LaplaceFit",
@@ -114,7 +114,7 @@ def particle_stress(cfg, state, params, nbrs):
     acceleration [N, d] of the same pair forces (equal to the engine's ``state.acc`` at the
     step's positions and T: a check that the virial is the integrated momentum equation).
 
-    **Arguments:** the run's :class:`~jaxsph.config.Config`, a :class:`~jaxsph.state.State`,
+    **Arguments:** the run's :class:`~jaxsph.config.Config`, a :class:`~jaxsph.core.state.State`,
     its :class:`~jaxsph.config.Params`, and neighbour lists at the state
     (``sim.fresh_neighbours(state)``; the long list is used for the cohesion option's terms).
     Viscosity (Eq. 10) is included where the configuration has it (zero for a fluid at rest).

@@ -8,7 +8,7 @@ Reduced units of the paper by default (a = 2, b = 1/2, k = 1; T_c = 32/27, rho_c
     spinodal:  k T = 2 a rho (1 - b rho)^2                                  ((dP/drho)_T = 0)
     binodal:   P(rho_v) = P(rho_l),  g(rho_v) = g(rho_l)                    (Maxwell construction)
 
-``critical_point`` and ``pressure`` are :mod:`jaxsph.eos`'s (``pressure`` takes a, b, k_B
+``critical_point`` and ``pressure`` are :mod:`jaxsph.physics.eos`'s (``pressure`` takes a, b, k_B
 explicitly). All functions accept a scalar T (returning floats) or an array of T (arrays).
 """
 
@@ -18,7 +18,7 @@ import numpy as np
 from scipy.optimize import brentq
 from scipy.special import erf
 
-from jaxsph.eos import critical_point, pressure
+from jaxsph.physics.eos import critical_point, pressure
 
 __all__ = [
     "binodal",

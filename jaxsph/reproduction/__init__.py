@@ -1,7 +1,7 @@
 """Reproduction of Pütz & Nielaba, PRE 91, 032303 (2015) at a chosen scale.
 
 The paper's experiments, each an ordinary ``jaxsph run`` of a registered scene
-(:func:`jaxsph.run.run_scene`), compared with the paper's numbers in a Markdown report:
+(:func:`jaxsph.drivers.launch.run_scene`), compared with the paper's numbers in a Markdown report:
 
 - **conduction** (Sec. III A, docs/equations.md §8): the static slab (rho0 = 1.5,
   T 0.8 | 1.0), with and without the thermostat; binned T(x) against the analytic
@@ -25,8 +25,13 @@ Every experiment leaves ``out/<name>/`` with snapshots, series.csv, checkpoint.h
 run.json: ``jaxsph analyze out/<name>`` and ``jaxsph run --restart out/<name>`` work on it.
 """
 
-from .analyse import analyse_conduction, analyse_spinodal, analyse_sweep, phase_balance
-from .paper import (
+from jaxsph.reproduction.analyse import (
+    analyse_conduction,
+    analyse_spinodal,
+    analyse_sweep,
+    phase_balance,
+)
+from jaxsph.reproduction.paper import (
     ENERGY_BALANCE_T_NT,
     PAPER_FIG10,
     PAPER_T0S,
@@ -40,9 +45,10 @@ from .paper import (
     paper_t_D,
     paper_t_xi,
 )
-from .report import write_report
-from .runs import Record, load_record, load_results, run_all, run_experiment, run_info
-from .scales import (
+from jaxsph.reproduction.record import Record
+from jaxsph.reproduction.report import write_report
+from jaxsph.reproduction.runs import load_record, load_results, run_all, run_experiment, run_info
+from jaxsph.reproduction.scales import (
     SCALES,
     ConductionPlan,
     Experiment,
@@ -51,7 +57,7 @@ from .scales import (
     experiments,
     scene_parameters,
 )
-from .tables import main_rows
+from jaxsph.reproduction.tables import main_rows
 
 __all__ = [
     "ENERGY_BALANCE_T_NT",

@@ -15,12 +15,11 @@ import numpy as np
 
 from jaxsph import analysis
 from jaxsph.analysis import thermo
-from jaxsph.eos import pressure
 from jaxsph.io import read_snapshot
-from jaxsph.kernel import nominal_h
-
-from .paper import RHO_C, T_C, energy_balance_temperature, epsilon, paper_rows
-from .runs import Record
+from jaxsph.physics.eos import pressure
+from jaxsph.physics.kernel import nominal_h
+from jaxsph.reproduction.paper import RHO_C, T_C, energy_balance_temperature, epsilon, paper_rows
+from jaxsph.reproduction.record import Record
 
 
 def _safe_fit(t, xi, lo, hi):

@@ -11,8 +11,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from .paper import PAPER_T_D_08
-from .tables import fmt
+from jaxsph.reproduction.paper import PAPER_T_D_08
+from jaxsph.reproduction.tables import fmt
 
 _REL = re.compile(r"\(([+-]?\d+)%\)")
 

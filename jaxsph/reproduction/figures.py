@@ -15,8 +15,7 @@ import numpy as np
 
 from jaxsph import analysis as F
 from jaxsph.io import read_snapshot
-
-from .paper import ENERGY_BALANCE_T_NT, PAPER_FIG10, PAPER_T_D_08, epsilon
+from jaxsph.reproduction.paper import ENERGY_BALANCE_T_NT, PAPER_FIG10, PAPER_T_D_08, epsilon
 
 
 def _save(fig, path):

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from jaxsph.analysis import thermo
-from jaxsph.eos import critical_point
+from jaxsph.physics.eos import critical_point
 from jaxsph.scenes.spinodal import PAPER_T0S
 
 T_C, RHO_C, P_C = critical_point()

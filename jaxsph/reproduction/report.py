@@ -7,12 +7,12 @@ import os
 import platform
 from pathlib import Path
 
-from .analyse import analyse_conduction, analyse_spinodal, analyse_sweep
-from .discussion import agreement, remarks
-from .figures import draw_figures
-from .runs import Record
-from .scales import Scale, experiments
-from .tables import fmt, main_rows, md_table, pm
+from jaxsph.reproduction.analyse import analyse_conduction, analyse_spinodal, analyse_sweep
+from jaxsph.reproduction.discussion import agreement, remarks
+from jaxsph.reproduction.figures import draw_figures
+from jaxsph.reproduction.record import Record
+from jaxsph.reproduction.scales import Scale, experiments
+from jaxsph.reproduction.tables import fmt, main_rows, md_table, pm
 
 
 def _spinodal_section(name, a, rec) -> list[str]:

@@ -1,4 +1,4 @@
-"""Running the experiments through :func:`jaxsph.run.run_scene`, and reading them back.
+"""Running the experiments through :func:`jaxsph.drivers.launch.run_scene`, and reading them back.
 
 Every experiment is an ordinary run directory ``OUT/<name>/`` (snapshots, ``series.csv``,
 ``checkpoint.hdf5``, ``run.json``, its own ``report.md``): ``jaxsph analyze OUT/<name>`` and
@@ -9,7 +9,6 @@ last output and checkpoint; :func:`run_all` with ``resume`` continues it from th
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import shutil
 import time
@@ -19,57 +18,19 @@ from typing import Any
 
 import numpy as np
 
-from jaxsph import run as _run
-from jaxsph.errors import SimulationError
-from jaxsph.io import list_snapshots, read_series, read_snapshot, series_path
-
-from .scales import SCALES, Experiment, Scale, experiments, scene_parameters
+from jaxsph.drivers import launch
+from jaxsph.drivers import run as _run
+from jaxsph.engine.errors import SimulationError
+from jaxsph.io import read_series, series_path
+from jaxsph.reproduction.record import Record
+from jaxsph.reproduction.report import write_report
+from jaxsph.reproduction.scales import SCALES, Experiment, Scale, experiments, scene_parameters
 
 INFO_NAME = "reproduction.json"
 
 
 class OutOfTime(Exception):
     """Raised from the progress callback when the wall-clock budget is spent."""
-
-
-@dataclasses.dataclass
-class Record:
-    """One experiment's run directory, read back.
-
-    ``status``: "finished", "failed" (``message`` is the SimulationError), "stopped" (cut by
-    the budget or interrupted: restartable) or "missing"; ``series``: the series.csv columns.
-    """
-
-    exp: Experiment
-    outdir: Path
-    params: dict[str, Any]
-    status: str
-    message: str
-    wall: float
-    series: dict[str, np.ndarray]
-
-    @property
-    def error(self) -> str:
-        return self.message if self.status in ("failed", "missing") else ""
-
-    @property
-    def stopped(self) -> str:
-        return self.message if self.status == "stopped" else ""
-
-    def snapshots(self) -> list[Path]:
-        return list_snapshots(self.outdir)
-
-    def snapshot_near(self, t: float):
-        """The snapshot whose time is nearest ``t`` (the last for t = inf; None if none)."""
-        paths = self.snapshots()
-        if not paths:
-            return None
-        if not np.isfinite(t):
-            return read_snapshot(paths[-1])
-        times = self.series.get("time")
-        if times is None or len(times) != len(paths):
-            times = np.array([read_snapshot(p).time for p in paths])
-        return read_snapshot(paths[int(np.argmin(np.abs(np.asarray(times) - t)))])
 
 
 def _experiment_of(name: str, params: dict[str, Any]) -> Experiment:
@@ -129,8 +90,8 @@ def _progress(log, deadline: float | None, name: str):
 def run_experiment(
     scale: Scale, exp: Experiment, out_dir, *, log=print, deadline=None, resume=True
 ) -> Record:
-    """Run ``exp`` into ``out_dir/<name>`` with ``jaxsph.run`` (restarting a stopped run when
-    ``resume``); stops at the ``time.perf_counter()`` ``deadline``. Returns its record."""
+    """Run ``exp`` into ``out_dir/<name>`` with ``jaxsph.drivers.run`` (restarting a stopped run
+    when ``resume``); stops at the ``time.perf_counter()`` ``deadline``. Returns its record."""
     where = Path(out_dir, exp.name)
     scene, params = scene_parameters(scale, exp)
     progress = _progress(log, deadline, exp.name)
@@ -142,7 +103,7 @@ def run_experiment(
         if resume and can_restart:
             _run.restart_run(where, progress=progress)
         else:
-            _run.run_scene(scene, params, where, progress=progress)
+            launch.run_scene(scene, params, where, progress=progress)
     except (SimulationError, OutOfTime) as err:
         log(f"  {exp.name}: {err}")
     return load_record(where, exp)
@@ -162,8 +123,6 @@ def run_all(
     With ``resume`` a finished or failed run is read back, a stopped one continued. With
     ``budget_s`` no experiment starts once the budget is spent and a running one stops there.
     """
-    from .report import write_report
-
     scale = SCALES[scale_name]
     if budget_s is None and scale.budget_min is not None:
         budget_s = 60.0 * scale.budget_min
@@ -219,7 +178,6 @@ def run_info(out_dir) -> dict[str, Any]:
 
 __all__ = [
     "OutOfTime",
-    "Record",
     "load_record",
     "load_results",
     "run_all",

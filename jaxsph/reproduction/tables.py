@@ -12,8 +12,7 @@ from typing import Any
 import numpy as np
 
 from jaxsph.analysis import thermo
-
-from .paper import (
+from jaxsph.reproduction.paper import (
     ENERGY_BALANCE_T_NT,
     PAPER_FIG10,
     PAPER_T_D_08,

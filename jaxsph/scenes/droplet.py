@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from jaxsph.config import ConfigError
-from jaxsph.kernel import volume_factor
+from jaxsph.physics.kernel import volume_factor
 from jaxsph.scenes.registry import Scene, SceneSetup, register, split
 from jaxsph.scenes.slab import binodal_where_zero
 

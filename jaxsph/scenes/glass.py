@@ -51,17 +51,12 @@ from jax import lax
 from jax_md import space
 from scipy.spatial import cKDTree
 
-from jaxsph import kernel
 from jaxsph.config import Config
+from jaxsph.engine.sizing import fit_neighbours, grown_spec
 from jaxsph.io.atomic import atomic_path
-from jaxsph.neighbours import (
-    NeighbourBuilder,
-    NeighbourSpec,
-    map_blocks,
-    pair_separations,
-    row_values,
-)
-from jaxsph.sizing import fit_neighbours, grown_spec
+from jaxsph.neighbours.lists import NeighbourBuilder, NeighbourSpec
+from jaxsph.neighbours.pairs import map_blocks, pair_separations, row_values
+from jaxsph.physics import kernel
 
 #: Changes whenever the relaxation changes its output; part of the cache key.
 ALGORITHM_VERSION = "glass-v2"
@@ -101,7 +96,7 @@ def random_positions(dim: int, n: int, seed: int, box: float = 1.0) -> np.ndarra
 
 def _density_pass(pos, nbrs, box, mass, h0, dim):
     """Summation density at the fixed h0, with the self term, swept over pieces of rows
-    (:func:`~jaxsph.neighbours.map_blocks`: no per-pair array of the whole list)."""
+    (:func:`~jaxsph.neighbours.pairs.map_blocks`: no per-pair array of the whole list)."""
 
     def block(b):
         r = jnp.sqrt(pair_separations(pos, b.idx, box, b.rows)[1])

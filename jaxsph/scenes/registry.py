@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from jaxsph.config import Config, ConfigError
-from jaxsph.docs_reference import unknown_key_message
+from jaxsph.keys import unknown_key_message
 from jaxsph.presets import unknown_preset_message
 
 #: Scene keys every scene has, with their kinds (see :func:`coerce`).
@@ -43,11 +43,11 @@ _FALSE = ("false", "no", "off", "0")
 
 @dataclasses.dataclass(frozen=True)
 class SceneSetup:
-    """What a scene hands to the run driver (see :func:`jaxsph.run.run`).
+    """What a scene hands to the run driver (see :func:`jaxsph.drivers.run.run`).
 
     - ``config``: the run's :class:`Config`; ``pos`` [N, dim] in [0, box); ``mass`` [N].
     - exactly one of ``u`` [N] (specific internal energy) or ``T`` (scalar: u = k T - a rho_i
-      with the SPH density, set by :func:`jaxsph.integrate.setup`).
+      with the SPH density, set by :func:`jaxsph.engine.simulation.setup`).
     - ``t_end``, ``out_every``: output times are k out_every up to t_end (and t_end itself).
     - ``dtype``: "float32" or "float64"; ``seed``: the PRNG seed.
     - ``parameters``: every resolved parameter (Config fields and scene keys), for /Parameters.

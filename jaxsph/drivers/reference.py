@@ -1,0 +1,205 @@
+"""The configuration reference: ``docs/configuration.md`` and the key tables of
+``jaxsph scenes NAME``, built from :data:`jaxsph.keys.KEY_DOCS` and the scenes' own defaults.
+
+:func:`configuration_markdown` builds ``docs/configuration.md``;
+``python -m jaxsph.drivers.reference docs/configuration.md`` rewrites that file, and
+``tests/test_docs.py`` checks that the committed file is what the code generates.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from jaxsph.keys import CONFIG_DOCS, KEY_DOCS
+
+
+def _show(value) -> str:
+    """A default as the text a user would write in --set or TOML."""
+    if value is None:
+        return "none"
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, tuple | list):
+        return ",".join(_show(v) for v in value)
+    if isinstance(value, float):
+        return f"{value:g}"
+    return str(value)
+
+
+def _cell(text: str) -> str:
+    return text.replace("|", "\\|")
+
+
+def _defaults_by_dim(scene) -> dict[int, dict]:
+    from jaxsph.scenes import resolve
+
+    return {dim: resolve(scene, {"dim": dim}) for dim in (2, 3)}
+
+
+def scene_rows(scene) -> list[tuple[str, str, str, str, str]]:
+    """(key, kind, default, allowed, meaning) of every key of ``scene``, scene keys first.
+
+    A default that differs between 2D and 3D reads ``2D: x, 3D: y``.
+    """
+    by_dim = _defaults_by_dim(scene)
+    kinds = scene.allowed_keys()
+    own = [k for k in kinds if k not in CONFIG_DOCS]
+    rows = []
+    for key in [*own, *[k for k in kinds if k in CONFIG_DOCS]]:
+        if key == "dim":
+            default = str(scene.default_dim)
+        else:
+            d2, d3 = (_show(by_dim[d][key]) for d in (2, 3))
+            default = d2 if d2 == d3 else f"2D: {d2}, 3D: {d3}"
+        allowed, meaning = KEY_DOCS.get(key, ("?", "(not documented)"))
+        rows.append((key, kinds[key], default, allowed, meaning))
+    return rows
+
+
+def scene_summary(scene) -> tuple[int, int, float]:
+    """(default dimension, N, t_end) of ``scene`` at its default dimension."""
+    from jaxsph.scenes import resolve
+
+    params = resolve(scene, {})
+    return params["dim"], int(params["n"]), float(params["t_end"])
+
+
+def scene_size(scene, overrides=None, preset=None) -> str:
+    """``2D, N = 2000, n_ngb = 30, t_end = 5`` (and ``, 4 members`` for a sweep) of ``scene``
+    with ``overrides`` and ``preset`` (default: its plain default)."""
+    from jaxsph.scenes import resolve
+
+    p = resolve(scene, overrides or {}, preset=preset)
+    text = f"{p['dim']}D, N = {p['n']}, n_ngb = {p['n_ngb']:g}, t_end = {p['t_end']:g}"
+    if scene.members is not None:
+        text += f", {len(scene.members(p))} members"
+    return text
+
+
+def preset_size(scene, preset: str) -> str:
+    """:func:`scene_size` of ``preset`` plus its float type and compact skin."""
+    from jaxsph.scenes import resolve
+
+    p = resolve(scene, {}, preset=preset)
+    skin = _show(p["compact_skin"])
+    return f"{scene_size(scene, preset=preset)}, {p['dtype']}, compact_skin = {skin}"
+
+
+def _config_table() -> list[str]:
+    import dataclasses
+
+    from jaxsph.config import Config
+    from jaxsph.scenes.registry import config_kinds
+
+    kinds = config_kinds()
+    lines = ["| key | kind | default | allowed | meaning |", "|---|---|---|---|---|"]
+    for f in dataclasses.fields(Config):
+        allowed, meaning = CONFIG_DOCS.get(f.name, ("?", "(not documented)"))
+        lines.append(
+            f"| `{f.name}` | {kinds[f.name]} | {_show(f.default)} | {_cell(allowed)} | "
+            f"{_cell(meaning)} |"
+        )
+    return lines
+
+
+def _presets_section(scenes) -> list[str]:
+    """The "Presets" section: every preset's keys per scene."""
+    from jaxsph import presets
+
+    lines = [
+        "",
+        "## Presets",
+        "",
+        "A preset is a named set of keys laid over a scene's defaults, under the keys you set "
+        '(`jaxsph run SCENE --preset NAME [--set KEY=VALUE ...]`, `preset = "NAME"` in a TOML '
+        "file, `jaxsph.scene_parameters(SCENE, preset=NAME, ...)`; the dicts are in "
+        "`jaxsph.presets.PRESETS`). A run with a preset prints its memory and time estimate "
+        "after the set-up ([conventions.md](conventions.md#command-line)).",
+    ]
+    for name in presets.preset_names():
+        summary = presets.SUMMARIES[name]
+        lines += ["", f"### `{name}`", "", f"{summary[:1].upper()}{summary[1:]}.", ""]
+        lines += ["| scene | keys |", "|---|---|"]
+        for scene, keys in presets.PRESETS[name].items():
+            if scene not in scenes.scene_names():
+                continue
+            shown = ", ".join(f"`{k}={_show(v)}`" for k, v in keys.items())
+            lines.append(f"| `{scene}` | {shown} |")
+    return lines
+
+
+def configuration_markdown() -> str:
+    """The text of ``docs/configuration.md``, generated from the code."""
+    from jaxsph import scenes
+
+    lines = [
+        "# Configuration reference",
+        "",
+        "<!-- generated by `python -m jaxsph.drivers.reference docs/configuration.md`; "
+        "do not edit by hand -->",
+        "",
+        "Every run parameter is one flat key. The same keys are accepted by `jaxsph run "
+        '--set KEY=VALUE`, by a TOML file (top-level keys, plus `scene = "NAME"`) and by '
+        "`jaxsph.scene_parameters(NAME, KEY=VALUE, ...)` in Python. `jaxsph scenes NAME` "
+        "prints the table of one scene.",
+        "",
+        "Kinds: `int`, `float` (a finite number), `bool` (true/false, yes/no, on/off, 1/0), "
+        "`optional_bool` and `optional_float` (also `none`), `str`, `floats` and `ints` "
+        "(comma-separated lists, e.g. `--set T0s=0.7,0.8`). A value outside its range is "
+        "refused before the run starts, with one line naming the key, the value and what is "
+        "allowed.",
+        "",
+        "## `Config` fields",
+        "",
+        "The defaults of `jaxsph.Config` are the paper's 3D values. The scenes override some of "
+        "them (next section).",
+        "",
+        *_config_table(),
+        "",
+        *_presets_section(scenes),
+        "",
+        "## Scenes",
+        "",
+        "Each scene's keys: its own keys first, then every `Config` field with the scene's "
+        "default. Where the default depends on the dimension the table gives both "
+        "(`--set dim=3` selects the 3D column). Every scene's default runs on a laptop "
+        "(two CPU cores) in minutes; the paper's sizes are the `paper` preset.",
+    ]
+    for name in scenes.scene_names():
+        scene = scenes.get_scene(name)
+        other = 3 if scene.default_dim == 2 else 2
+        sizes = [
+            f"Default: {scene_size(scene)}",
+            f"`--set dim={other}`: {scene_size(scene, {'dim': other})}",
+        ]
+        sizes += [f"`--preset {p}`: {preset_size(scene, p)}" for p in scene.presets]
+        lines += [
+            "",
+            f"### `{name}`",
+            "",
+            f"{scene.summary}.",
+            "",
+            *[f"- {line}." for line in sizes],
+            "",
+            "| key | kind | default | allowed | meaning |",
+            "|---|---|---|---|---|",
+        ]
+        for key, kind, default, allowed, meaning in scene_rows(scene):
+            lines.append(f"| `{key}` | {kind} | {default} | {_cell(allowed)} | {_cell(meaning)} |")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Write :func:`configuration_markdown` to the path given (default: print it)."""
+    argv = sys.argv[1:] if argv is None else argv
+    text = configuration_markdown()
+    if argv:
+        Path(argv[0]).write_text(text, encoding="utf-8")
+    else:
+        sys.stdout.write(text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

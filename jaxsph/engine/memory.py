@@ -1,0 +1,174 @@
+"""Memory guard: refuse, in one line, a run whose neighbour lists cannot fit in memory.
+
+A run's memory above the start-up is dominated by its neighbour machinery, sized by the
+:class:`~jaxsph.neighbours.lists.NeighbourSpec` (every buffer has a static shape):
+
+- the cell search (:func:`jaxsph.neighbours.cell_search.search_bytes`): one chunk's candidates, the
+  chunks' packed pairs (the standing big list) and the sort by cell;
+- the compact list's row blocks, sum_b N_b K_b slots (index and mask, 5 bytes each; twice
+  over with the cohesion option's short list), and the per-pair temporaries of the passes
+  over them (about ``PASS_BYTES`` floats per slot);
+- the state and its copies through a step (``STATE_FLOATS`` floats per particle).
+
+The parts are counted from the static sizes; their sum times ``PEAK_FACTOR`` plus
+``FIXED_BYTES`` (two-level lists; ``ONE_LEVEL_PEAK_FACTOR`` and ``ONE_LEVEL_FIXED_BYTES`` for
+one level) is a fit to the measured peak resident memory above start-up (see
+docs/performance.md, "Memory per particle", for the measurements and the ratios).
+:func:`guard` is called before every fresh allocation: set-up, growth after an overflow,
+restart, ensembles (``members`` at once) and the glass builder.
+"""
+
+from __future__ import annotations
+
+import os
+from typing import NamedTuple
+
+import jax
+import numpy as np
+
+from jaxsph.config import ConfigError
+from jaxsph.neighbours.cell_fill import fill_bytes
+from jaxsph.neighbours.cell_search import Grid, search_bytes
+
+#: Floats of per-pair temporaries per compact-list slot in the densest pass.
+PASS_BYTES_PER_FLOAT = 6
+#: Floats per particle of the state and its copies within a step.
+STATE_FLOATS = 160
+#: Measured peak above start-up over the buffers counted (set-up's h solve and fits, the
+#: compaction's temporaries, copies XLA makes), and the fixed part (compiling the step): a
+#: fit to 2D slabs of 1e4, 1e5 and 1e6 particles (N_ngb 30, float32; docs/performance.md).
+PEAK_FACTOR = 2.3
+FIXED_BYTES = 500_000_000
+#: The same fit for one-level lists (filled by the search, no packing): a 2D slab of 1e4
+#: particles (N_ngb 30) and the paper's 3D configuration (1e5, N_ngb 250), float32; a 2D slab of
+#: 1e5 is then within 5 % (docs/performance.md). The counted pass temporaries overstate a
+#: one-level run's, whose set-up holds no packing temporaries: a factor below 1.
+ONE_LEVEL_PEAK_FACTOR = 0.77
+ONE_LEVEL_FIXED_BYTES = 700_000_000
+
+_GB = 1e9
+
+
+class Estimate(NamedTuple):
+    """Peak bytes above the start-up of a run's neighbour machinery and state.
+
+    ``bytes``: the estimate; ``n``: particles; ``members``: runs held at once; ``search``,
+    ``lists``, ``passes``, ``state``: its parts; ``itemsize``: bytes of the run's floats.
+    """
+
+    bytes: int
+    n: int
+    members: int
+    search: int
+    lists: int
+    passes: int
+    state: int
+    itemsize: int
+
+
+def estimate(spec, n: int, dim: int, itemsize: int, members: int = 1) -> Estimate:
+    """The :class:`Estimate` of a run of ``n`` particles with ``spec`` (a grid planned)."""
+    grid: Grid = spec.grid
+    slots = spec.slots(n)
+    if spec.split:
+        slots += sum(r * k for r, k in spec.short_layout(n))
+    if spec.two_level:
+        search = search_bytes(grid, n, dim, itemsize)
+    else:  # the lists are filled by the search itself
+        search = fill_bytes(grid, n, slots, 2 if spec.split else 1)
+    lists = slots * 5
+    if spec.two_level:  # the standing big list is held between rebuilds
+        lists += -(-n // grid.chunk) * (grid.pair_cap + grid.extra_cap) * 8
+    passes = slots * PASS_BYTES_PER_FLOAT * itemsize
+    state = n * STATE_FLOATS * itemsize
+    # every member holds its own lists and state, and a rebuild under the ensemble's vmap
+    # searches for all members at once; the compilation is shared
+    fixed, factor = (
+        (FIXED_BYTES, PEAK_FACTOR)
+        if spec.two_level
+        else (ONE_LEVEL_FIXED_BYTES, ONE_LEVEL_PEAK_FACTOR)
+    )
+    total = fixed + factor * members * (search + lists + passes + state)
+    return Estimate(int(total), n, members, search, lists, passes, state, itemsize)
+
+
+def available_bytes() -> int:
+    """Memory available to a new allocation: on a GPU or other accelerator the default
+    device's free memory (``jax.Device.memory_stats``), on the CPU MemAvailable of
+    /proc/meminfo (Linux), else the free physical pages (``os.sysconf``)."""
+    device = jax.devices()[0]
+    if device.platform != "cpu":
+        stats = device.memory_stats() or {}
+        if "bytes_limit" in stats:
+            return int(stats["bytes_limit"]) - int(stats.get("bytes_in_use", 0))
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+
+
+def _gb(x: float) -> str:
+    return f"{x / _GB:.3g} GB"
+
+
+def check(est: Estimate, limit_gb: float | None = None) -> Estimate:
+    """Raise a one-line :class:`~jaxsph.config.ConfigError` when ``est`` exceeds
+    ``limit_gb`` (None: :func:`available_bytes`); return ``est`` otherwise."""
+    limit = available_bytes() if limit_gb is None else limit_gb * _GB
+    if est.bytes <= limit:
+        return est
+    have = "available" if limit_gb is None else "allowed by memory_limit_gb"
+    who = f"N = {est.n}" if est.members == 1 else f"{est.members} members of N = {est.n}"
+    float32 = ", float32" if est.itemsize > 4 else ""
+    raise ConfigError(
+        f"{who} needs about {_gb(est.bytes)} (neighbour search {_gb(est.search)}, lists "
+        f"{_gb(est.lists)}, passes {_gb(est.passes)}, state {_gb(est.state)}), "
+        f"{_gb(limit)} {have}: use fewer particles, a smaller n_ngb{float32}"
+        f"{' or fewer members' if est.members > 1 else ''} or set memory_limit_gb"
+    )
+
+
+def guard(cfg, spec, n: int, members: int = 1, itemsize: int | None = None) -> Estimate:
+    """:func:`check` of a run with ``spec`` against ``cfg.memory_limit_gb``; call before
+    every fresh allocation."""
+    if itemsize is None:
+        itemsize = 8 if jax.config.read("jax_enable_x64") else 4
+    return check(estimate(spec, n, cfg.dim, itemsize, members), cfg.memory_limit_gb)
+
+
+def search_estimate(pos, spec, dim: int, dtype) -> Estimate:
+    """:func:`estimate` for positions ``pos`` [N, d] in a float ``dtype`` run."""
+    return estimate(spec, int(np.shape(pos)[0]), dim, np.dtype(dtype).itemsize)
+
+
+def check_search(est: Estimate, limit_gb: float | None = None) -> Estimate:
+    """:func:`check` (the name the drivers use)."""
+    return check(est, limit_gb)
+
+
+def guard_search(cfg, pos, spec, members: int = 1) -> Estimate:
+    """:func:`guard` for ``members`` runs of the particles at ``pos`` in their float type."""
+    n, itemsize = int(pos.shape[0]), np.dtype(pos.dtype).itemsize
+    return guard(cfg, spec, n, members, itemsize)
+
+
+def bytes_per_particle(est: Estimate) -> float:
+    """The estimate per particle and member."""
+    return est.bytes / max(1, est.n * est.members)
+
+
+__all__ = [
+    "Estimate",
+    "available_bytes",
+    "bytes_per_particle",
+    "check",
+    "check_search",
+    "estimate",
+    "guard",
+    "guard_search",
+    "search_estimate",
+]

@@ -1,0 +1,185 @@
+"""A compiled simulation: the step and its chunks for one configuration and neighbour spec,
+the set-up of an initial state, and the host loop that advances to a time.
+
+``setup`` -> ``(sim, carry)``; ``advance(sim, carry, t)`` runs chunks on the host, redoing a
+chunk with larger neighbour lists when the list overflowed; ``sim.run_steps`` is the pure,
+differentiable run (see :mod:`jaxsph.engine.differentiable` for long, checkpointed gradients).
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from jaxsph.config import Config, ConfigError, Params
+from jaxsph.core.state import State
+from jaxsph.engine import errors, host_loop
+from jaxsph.engine.memory import guard_search
+from jaxsph.engine.scan import make_chunk
+from jaxsph.engine.sizing import grown_spec, initial_density, widened_spec
+from jaxsph.engine.step import (
+    Carry,
+    initial_rates,
+    make_dynamic_step,
+    make_static_step,
+    refresh_eos,
+)
+from jaxsph.neighbours.lists import NeighbourBuilder, Neighbours, NeighbourSpec
+from jaxsph.physics import eos
+
+
+class Simulation:
+    """A compiled run for one configuration and one neighbour spec.
+
+    Create with :func:`setup`. ``advance(sim, carry, t)`` runs on the host with overflow redos;
+    ``run_steps(carry, params, n)`` is a pure, differentiable function of ``params``.
+    The jitted chunks are cached per chunk length.
+    """
+
+    def __init__(self, cfg: Config, spec: NeighbourSpec, n: int):
+        self.cfg, self.spec, self.n = cfg, spec, n
+        self.builder = NeighbourBuilder(spec, n, cfg.dim)
+        make = make_static_step if cfg.fixed_particles else make_dynamic_step
+        self.step = make(cfg, self.builder)
+        self._chunks = {}
+
+    def chunk_fn(self, n_steps: int):
+        """The jitted chunk of ``n_steps`` steps (compiled once per length)."""
+        if n_steps not in self._chunks:
+            self._chunks[n_steps] = jax.jit(make_chunk(self.step, n_steps))
+        return self._chunks[n_steps]
+
+    def run_steps(self, carry: Carry, params: Params, n_steps: int) -> Carry:
+        """Exactly ``n_steps`` steps (no output-time target); differentiable in ``params``.
+
+        Check the returned carry (:func:`jaxsph.check`): a failure or a neighbour
+        overflow stops the steps early and is recorded there, never hidden."""
+        return make_chunk(self.step, n_steps)(
+            carry, params, jnp.asarray(jnp.inf, carry.state.time.dtype)
+        )
+
+    def grown(self, nbrs: Neighbours, state: State) -> Simulation:
+        """A simulation with a larger neighbour spec after ``nbrs`` reported trouble."""
+        return Simulation(self.cfg, grown_spec(self.cfg, self.spec, nbrs, state), self.n)
+
+    def widened(self, nbrs: Neighbours) -> Simulation:
+        """A simulation with more room in every neighbour list (see
+        :func:`~jaxsph.engine.sizing.widened_spec`)."""
+        return Simulation(self.cfg, widened_spec(self.spec, nbrs, self.n), self.n)
+
+    def fresh_neighbours(self, state: State) -> Neighbours:
+        """A new jax-md allocation at ``state`` (refused if it cannot fit in memory)."""
+        guard_search(self.cfg, state.pos, self.spec)
+        return self.builder.allocate(state.pos, state.h)
+
+
+def _check_support(cfg: Config, h) -> None:
+    """One-line ConfigError when a start's widest kernel support (λ h with the cohesion
+    option) reaches half the box: the minimum image would miss pairs there. During a run the
+    same limit stops the run (``errors.SUPPORT``)."""
+    h_max = float(jnp.max(h))
+    widest = cfg.support_reach * h_max
+    if cfg.support_too_wide(h_max):
+        name = "cohesion_range h" if cfg.use_cohesion else "h"
+        fix = (
+            ", a smaller n_ngb or a smaller cohesion_range"
+            if cfg.use_cohesion
+            else (" or a smaller n_ngb")
+        )
+        raise ConfigError(
+            f"invalid start: the widest kernel support ({name} = {widest:.3g}, in the least "
+            f"dense particles) reaches half the box ({0.5 * cfg.box:g}), where the minimum "
+            f"image misses pairs; use more particles{fix}"
+        )
+
+
+def setup(cfg: Config, pos, mass, *, vel=None, u=None, T=None, ids=None, dtype=None):
+    """Initial state, neighbours and a :class:`Simulation` for particles at ``pos``.
+
+    **Arguments:** ``pos`` [N, d] in [0, box); ``mass`` [N] or scalar; either ``u`` [N] or
+    ``T`` (scalar or [N]; then u = k_B T - a rho with the SPH density, docs/equations.md §12).
+
+    **Returns:** ``(sim, carry)`` with ``carry`` a :class:`Carry`.
+    """
+    dtype = dtype or (jnp.float64 if jax.config.read("jax_enable_x64") else jnp.float32)
+    pos = jnp.asarray(pos, dtype)
+    n, dim = pos.shape
+    if dim != cfg.dim:
+        raise ConfigError(f"invalid pos: {dim}-dimensional positions for dim = {cfg.dim}")
+    cfg.validate(n)  # the nominal support is under half the box
+    params = cfg.params(dtype)
+    mass = jnp.broadcast_to(jnp.asarray(mass, dtype), (n,))
+    spec, nbrs, dens = initial_density(cfg, pos, mass, params)
+    _check_support(cfg, dens.h)
+    if u is None:
+        if T is None:
+            raise ConfigError("setup needs either u or T (scalar or one per particle)")
+        u = eos.internal_energy(
+            jnp.broadcast_to(jnp.asarray(T, dtype), (n,)), dens.rho, params.a, params.k_B
+        )
+    u = jnp.asarray(u, dtype)
+    vel = jnp.zeros_like(pos) if vel is None else jnp.asarray(vel, dtype)
+    ids = jnp.arange(n, dtype=jnp.int32) if ids is None else jnp.asarray(ids)
+    zeros = jnp.zeros((n,), dtype)
+    state = State(
+        pos=pos,
+        vel=vel,
+        u=u,
+        mass=mass,
+        h=dens.h,
+        rho=dens.rho,
+        f=dens.f,
+        T=zeros,
+        P=zeros,
+        c=zeros,
+        acc=jnp.zeros_like(pos),
+        dudt=zeros,
+        dudt_cond=zeros,
+        vsig=zeros,
+        drho_dt=zeros,
+        ids=ids,
+        time=jnp.zeros((), dtype),
+        step=jnp.zeros((), jnp.int32),
+        dt=params.dt_max,
+    )
+    state = jax.jit(refresh_eos)(state, params)
+    state = initial_rates(cfg, state, nbrs, params)
+    sim = Simulation(cfg, spec, n)
+    return sim, Carry(state, nbrs, errors.Status.healthy(dtype))
+
+
+def advance(
+    sim: Simulation,
+    carry: Carry,
+    t_target: float,
+    *,
+    steps_per_chunk: int | None = None,
+    retries: int = 2,
+    max_grows: int = 8,
+):
+    """Run to ``t_target`` on the host; raise :class:`~jaxsph.engine.errors.SimulationError` on
+    failure.
+
+    A chunk whose neighbour list overflowed (or reached too short) is redone from its start
+    with a larger list. A chunk that failed in the h solve is redone up to ``retries`` times
+    with wider lists too: pairs dropped by a full list can make the solve fail before the
+    overflow flag is seen. Redos are deterministic, so restarts stay bitwise equal. A chunk
+    that still overflows after ``max_grows`` enlargements in a row (particles piling up, as in
+    a blow-up) stops the run with :class:`~jaxsph.engine.errors.NeighbourListError` instead of
+    growing the list without end.
+
+    **Returns:** ``(sim, carry)``; ``sim`` may be a re-sized simulation.
+    """
+    cfg = sim.cfg
+    if steps_per_chunk is None:
+        steps_per_chunk = host_loop.chunk_length(carry, t_target, cfg.dt_max)
+    engine, carry = host_loop.run_to(
+        host_loop.SingleEngine(sim),
+        carry,
+        cfg.params(carry.state.time.dtype),
+        t_target,
+        steps_per_chunk=steps_per_chunk,
+        retries=retries,
+        max_grows=max_grows,
+    )
+    return engine.sim, carry
