@@ -10,7 +10,9 @@ from __future__ import annotations
 import dataclasses
 from typing import NamedTuple
 
+import jax
 import jax.numpy as jnp
+import numpy as np
 
 from jaxsph.physics.kernel import nominal_h
 
@@ -47,6 +49,33 @@ class Params(NamedTuple):
 #: field but ``thermostat_tau`` and ``quench_from``, whose ``None`` in :class:`Config` also
 #: compiles their term out (a sweep over them runs one program per on/off state).
 MEMBER_FIELDS = tuple(k for k in Params._fields if k not in ("thermostat_tau", "quench_from"))
+
+
+#: The float types a run computes in.
+DTYPES = ("float32", "float64")
+
+
+def run_dtype(dtype=None) -> np.dtype:
+    """The one dtype rule of every entry point: ``dtype`` (a name, "float32" or "float64", or
+    a numpy/JAX float type), by default float64 when JAX has x64 on and float32 otherwise.
+    float64 needs ``jax.config.update('jax_enable_x64', True)`` first (the command line does
+    this); without it JAX would compute in float32 and say nothing, so that is refused."""
+    x64 = bool(jax.config.read("jax_enable_x64"))
+    if dtype is None:
+        return np.dtype(np.float64 if x64 else np.float32)
+    try:
+        d = np.dtype(dtype)
+    except TypeError:
+        d = None
+    if d is None or d.name not in DTYPES:
+        raise ConfigError(f"invalid dtype = {dtype!r}: allowed {' or '.join(DTYPES)}")
+    if d == np.float64 and not x64:
+        raise ConfigError(
+            "invalid dtype = 'float64': allowed only after "
+            "jax.config.update('jax_enable_x64', True) (the command line does this), "
+            "or use dtype = 'float32'"
+        )
+    return d
 
 
 @dataclasses.dataclass(frozen=True)

@@ -27,11 +27,10 @@ from pathlib import Path
 from typing import Any, NamedTuple
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 from jaxsph import __version__
-from jaxsph.config import Config, ConfigError
+from jaxsph.config import Config, ConfigError, run_dtype
 from jaxsph.drivers import report
 from jaxsph.engine import host_loop, memory
 from jaxsph.engine.errors import SimulationError
@@ -245,7 +244,7 @@ def new_context(scene: SceneSetup, outdir, progress=None, started=None) -> _Cont
         scene=scene.name,
         params=params,
         times=output_times(scene.t_end, scene.out_every),
-        dtype=_dtype(scene.dtype),
+        dtype=run_dtype(scene.dtype),
         wall_before=0.0,
         started=_time.perf_counter() if started is None else started,
         series=SeriesWriter(outdir, series_columns(scene.name)),
@@ -262,7 +261,7 @@ def restart_run(outdir, *, t_end: float | None = None, progress: ProgressFn | No
     if t_end is not None:
         params["t_end"] = registry.coerce("t_end", t_end, "float")
     cfg, p = registry.split(params)
-    dtype = _dtype(p["dtype"])
+    dtype = run_dtype(p["dtype"])
     started = _time.perf_counter()
     sim, carry, ck = restore(path, meta, cfg, dtype)
     index = int(ck.extra["output_index"])
@@ -378,18 +377,6 @@ def _require_restartable(t_end: float, t_now: float) -> None:
 
 # ---------------------------------------------------------------------------------------------
 # Small helpers
-
-
-def _dtype(name: str):
-    """The JAX dtype for ``name``; float64 needs jax_enable_x64 switched on beforehand."""
-    if name not in registry.DTYPES:
-        raise ConfigError(f"invalid dtype = {name!r}: allowed {' or '.join(registry.DTYPES)}")
-    if name == "float64" and not jax.config.read("jax_enable_x64"):
-        raise ConfigError(
-            "invalid dtype = 'float64': allowed only after "
-            "jax.config.update('jax_enable_x64', True) (the CLI does this)"
-        )
-    return jnp.float64 if name == "float64" else jnp.float32
 
 
 def refuse_existing(outdir: Path) -> None:

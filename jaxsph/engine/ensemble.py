@@ -27,7 +27,7 @@ from jax.experimental import multihost_utils
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 from jax.tree_util import tree_map
 
-from jaxsph.config import Config, ConfigError, Params
+from jaxsph.config import Config, ConfigError, Params, run_dtype
 from jaxsph.engine import host_loop
 from jaxsph.engine.memory import guard_search
 from jaxsph.engine.scan import make_chunk
@@ -148,7 +148,7 @@ class Ensemble:
 def ensemble_params(cfg: Config, size: int, dtype=None, **values) -> Params:
     """:class:`Params` with leaves of shape [size]: ``cfg``'s values, with ``values`` (one
     number or ``size`` numbers per parameter, e.g. ``kappa=[0.005, 0.01]``) replacing them."""
-    dtype = dtype or (jnp.float64 if jax.config.read("jax_enable_x64") else jnp.float32)
+    dtype = run_dtype(dtype)
     base = cfg.params(dtype)
     unknown = set(values) - set(Params._fields)
     if unknown:

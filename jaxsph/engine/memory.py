@@ -26,7 +26,7 @@ from typing import NamedTuple
 import jax
 import numpy as np
 
-from jaxsph.config import ConfigError
+from jaxsph.config import ConfigError, run_dtype
 from jaxsph.neighbours.cell_fill import fill_bytes
 from jaxsph.neighbours.cell_search import Grid, search_bytes
 
@@ -136,7 +136,7 @@ def guard(cfg, spec, n: int, members: int = 1, itemsize: int | None = None) -> E
     """:func:`check` of a run with ``spec`` against ``cfg.memory_limit_gb``; call before
     every fresh allocation."""
     if itemsize is None:
-        itemsize = 8 if jax.config.read("jax_enable_x64") else 4
+        itemsize = run_dtype().itemsize
     return check(estimate(spec, n, cfg.dim, itemsize, members), cfg.memory_limit_gb)
 
 

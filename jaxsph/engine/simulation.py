@@ -11,7 +11,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from jaxsph.config import Config, ConfigError, Params
+from jaxsph.config import Config, ConfigError, Params, run_dtype
 from jaxsph.core.state import State
 from jaxsph.engine import errors, host_loop
 from jaxsph.engine.memory import guard_search
@@ -101,7 +101,7 @@ def setup(cfg: Config, pos, mass, *, vel=None, u=None, T=None, ids=None, dtype=N
 
     **Returns:** ``(sim, carry)`` with ``carry`` a :class:`Carry`.
     """
-    dtype = dtype or (jnp.float64 if jax.config.read("jax_enable_x64") else jnp.float32)
+    dtype = run_dtype(dtype)
     pos = jnp.asarray(pos, dtype)
     n, dim = pos.shape
     if dim != cfg.dim:

@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from jaxsph.config import Config, ConfigError
+from jaxsph.config import DTYPES, Config, ConfigError
 from jaxsph.keys import unknown_key_message
 from jaxsph.presets import unknown_preset_message
 
@@ -35,7 +35,6 @@ COMMON_KEYS = {
     "dtype": "str",
 }
 
-DTYPES = ("float32", "float64")
 
 _TRUE = ("true", "yes", "on", "1")
 _FALSE = ("false", "no", "off", "0")

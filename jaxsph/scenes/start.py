@@ -4,9 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
-import jax
-import jax.numpy as jnp
-
+from jaxsph.config import run_dtype
 from jaxsph.engine.simulation import setup
 from jaxsph.scenes import registry
 from jaxsph.scenes.registry import SceneSetup
@@ -35,11 +33,6 @@ def setup_scene(name: str, *, dtype=None, preset: str | None = None, **overrides
     """``(sim, carry)`` at t = 0 for scene ``name`` (see :func:`build_scene`); ``dtype``
     defaults to the scene's ("float64" unless the scene, the preset or ``overrides`` say
     otherwise)."""
+    dtype = run_dtype(dtype or scene_parameters(name, preset, **overrides)["dtype"])
     s = build_scene(name, preset, **overrides)
-    dtype = jnp.dtype(dtype or s.dtype)
-    if dtype == jnp.float64 and not jax.config.read("jax_enable_x64"):
-        raise registry.ConfigError(
-            f"scene {name!r} runs in float64 but JAX has x64 off: call "
-            "jax.config.update('jax_enable_x64', True) first, or pass dtype='float32'"
-        )
     return setup(s.config, s.pos, s.mass, vel=s.vel, u=s.u, T=s.T, dtype=dtype)
