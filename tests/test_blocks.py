@@ -130,7 +130,7 @@ def test_passes_swept_in_pieces_equal_whole_blocks(two_phase, monkeypatch):
     overlapping the one before it: the same per-row arithmetic, and the same gradient."""
     import jax
 
-    from jaxsph.neighbours.lists import lists as neighbours
+    from jaxsph.neighbours import pairs as pair_loops
 
     sim, carry = two_phase
     s, pairs = carry.state, carry.nbrs.pairs
@@ -149,7 +149,7 @@ def test_passes_swept_in_pieces_equal_whole_blocks(two_phase, monkeypatch):
 
     whole = evaluate(s.pos), jax.grad(observable)(s.pos)
     rows = max(b.idx.shape[0] for b in pairs.blocks)
-    monkeypatch.setattr(neighbours, "ROW_CHUNK", 96)  # 96 does not divide the block sizes
+    monkeypatch.setattr(pair_loops, "ROW_CHUNK", 96)  # 96 does not divide the block sizes
     assert rows > 96 and any(b.idx.shape[0] % 96 for b in pairs.blocks)
     pieces = evaluate(s.pos), jax.grad(observable)(s.pos)
     for a, b in zip(leaves(whole), leaves(pieces), strict=True):

@@ -13,7 +13,8 @@ import numpy as np
 import pytest
 
 from jaxsph.config import Config
-from jaxsph.neighbours.lists import cell_search, minimum_image
+from jaxsph.neighbours import cell_search
+from jaxsph.neighbours.lists import minimum_image
 
 from ._systems import setup_system
 

@@ -17,7 +17,8 @@ from jaxsph.drivers.cli import main
 from jaxsph.engine import memory
 from jaxsph.engine.ensemble import setup_ensemble
 from jaxsph.engine.simulation import setup
-from jaxsph.neighbours.lists import NeighbourBuilder, cell_fill, cell_search, plan_blocks
+from jaxsph.neighbours import cell_fill, cell_search
+from jaxsph.neighbours.lists import NeighbourBuilder, plan_blocks
 from jaxsph.scenes.collision import two_slabs
 from jaxsph.scenes.glass import relax_glass
 
