@@ -165,13 +165,36 @@ def test_start_is_at_the_maxwell_state(short_run):
     assert row["x_liq"] == pytest.approx(thermo.lever_rule(0.5, 0.8)[1], abs=0.02)
 
 
-def test_short_run_conserves_mass_and_the_split(short_run):
+def test_short_run_conserves_momentum_and_the_split(short_run):
     """What a few hundred particles can test: in 2D at N = 600 the vapour's support radius
     (~0.3) spans its half-width (0.35), so its 'bulk' is not bulk and its pressure is not yet
-    balanced by t = 0.2 (the bulk coexistence is benchmarks/slab_coexistence.py's, N = 3000)."""
+    balanced by t = 0.2 (the bulk coexistence is benchmarks/slab_coexistence.py's, N = 3000).
+    The pair forces (pressure and viscosity) are antisymmetric in i, j and the thermostat
+    changes only u, so the total momentum stays at its start value, zero, and the centre of
+    mass stays where it was; both to rounding."""
     s, start, end = short_run
     assert float(end.time) == pytest.approx(0.2)
-    np.testing.assert_array_equal(end.mass, start.mass)  # mass is carried, never changed
+    assert not np.any(start.vel) and int(end.step) > 100  # starts at rest; ~170 steps run
+    # total momentum against the momentum the particles carry: each step's kick adds
+    # dt sum m a, which is zero up to float64 rounding of the pair sums, ~1e-16 of
+    # dt sum |m a|, summed over the steps (measured 4e-16). 1e-12 leaves a margin of 10^3 and
+    # still catches a one-sided pair term, whose share of sum |m v| is O(1).
+    momentum = np.abs(np.sum(end.mass[:, None] * end.vel, axis=0))
+    carried = np.sum(end.mass * np.linalg.norm(end.vel, axis=1))
+    assert carried > 1e-3  # the particles do move (measured 0.016)
+    assert np.max(momentum) < 1e-12 * carried
+    # the centre of mass: the drifts x += dt v_half sum to dt sum m v_half = 0, each rounded
+    # to at most one ulp of the box L per step (2.2e-16 L), so |sum m dx| / sum m stays below
+    # steps x 2.2e-16 L (~4e-14; measured 1.5e-17), far below the particles' mean
+    # displacement (measured 3.9e-3). Displacements as minimum images: each < 0.05 << L/2.
+    box = s.config.box
+    o0, o1 = np.argsort(start.ids), np.argsort(end.ids)
+    dx = end.pos[o1] - start.pos[o0]
+    dx -= box * np.round(dx / box)
+    mass = start.mass[o0]
+    shift = np.abs(np.sum(mass[:, None] * dx, axis=0)) / np.sum(mass)
+    assert np.sum(mass * np.linalg.norm(dx, axis=1)) / np.sum(mass) > 1e-3
+    assert np.max(shift) < int(end.step) * np.finfo(np.float64).eps * box
     a, b = _row(start, s), _row(end, s)
     # a flat interface exchanges (almost) no mass in t = 0.2: at most 3 of 600 particles
     assert b["x_liq"] == pytest.approx(a["x_liq"], abs=3.0 / 600)
