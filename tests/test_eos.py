@@ -45,10 +45,22 @@ def test_spinodal_is_where_isothermal_compressibility_vanishes():
     np.testing.assert_allclose(cT2, 0.0, atol=1e-13)
 
 
-def test_temperature_energy_round_trip_and_gradient_safe_sound_speed():
+def test_temperature_and_energy_at_hand_computed_points_and_gradient_safe_sound_speed():
+    # u = k T - a rho (paper Eq. 12), worked by hand with the paper's a = 2, k = 1 and, so a
+    # dropped or misplaced k shows, with k = 2:
+    #   (rho, T) = (0.3, 0.7): u = 0.7 - 0.6 = 0.1;  (1.2, 0.9): u = 0.9 - 2.4 = -1.5
+    #   k = 2: (0.3, 0.7): u = 1.4 - 0.6 = 0.8;  (1.2, 0.9): u = 1.8 - 2.4 = -0.6
+    # the inputs and results are a few ulp from decimals: a few 1e-16 absolute, so 1e-15
     rho, T = jnp.array([0.3, 1.2]), jnp.array([0.7, 0.9])
-    u = eos.internal_energy(T, rho, A, K)
-    np.testing.assert_allclose(eos.temperature(u, rho, A, K), T, rtol=1e-15)
+    np.testing.assert_allclose(eos.internal_energy(T, rho, A, K), [0.1, -1.5], rtol=0, atol=1e-15)
+    np.testing.assert_allclose(eos.internal_energy(T, rho, A, 2.0), [0.8, -0.6], atol=1e-15)
+    # and T = (u + a rho) / k at the same points
+    np.testing.assert_allclose(
+        eos.temperature(jnp.array([0.1, -1.5]), rho, A, K), [0.7, 0.9], rtol=0, atol=1e-15
+    )
+    np.testing.assert_allclose(
+        eos.temperature(jnp.array([0.8, -0.6]), rho, A, 2.0), [0.7, 0.9], rtol=0, atol=1e-15
+    )
     g = jax.grad(lambda t: eos.sound_speed(0.5, t, A, B, K))(0.2)  # c_s^2 < 0 here: clamp
     assert float(g) == 0.0
     assert eos.u_min(A, B) == -4.0
