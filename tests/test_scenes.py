@@ -226,6 +226,17 @@ def test_conduction_start_is_the_step_within_density_noise():
 
 def test_spinodal_start_is_exactly_at_T0_with_equal_masses():
     data, s = _setup("spinodal", T0=0.75)
+    cfg = data.config
+    assert (cfg.k_B, cfg.a) == (1.0, 2.0)  # the paper's units (Eq. 11)
+    rho, u = np.asarray(s.rho), np.asarray(s.u)
+    # u_i = k_B T0 - a rho_i with each particle's own SPH density (paper Eq. 12), written out
+    # here: with the nominal rho0 = 0.5 instead, u would be off by a (rho_i - 0.5), ~1e-2
+    # (the SPH densities are 0.5 + 5e-3 on average).
+    # float64 values of order 1: rounding of a few 1e-16, so 1e-12
+    np.testing.assert_allclose(u, 1.0 * 0.75 - 2.0 * rho, rtol=0, atol=1e-12)
+    assert np.ptp(u) > 1e-3  # the densities differ (measured 8.7e-3): a constant u fails above
+    # and the state's T is (u + a rho) / k_B, also written out
+    np.testing.assert_allclose(np.asarray(s.T), (u + 2.0 * rho) / 1.0, rtol=0, atol=1e-12)
     np.testing.assert_allclose(np.asarray(s.T), 0.75, rtol=0, atol=1e-12)
     assert abs(float(np.mean(np.asarray(s.T))) - 0.75) < 1e-13
     np.testing.assert_allclose(np.asarray(s.mass), 0.5 / 400, rtol=0, atol=1e-16)
