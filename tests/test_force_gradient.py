@@ -107,7 +107,9 @@ _SYSTEMS = {}
 
 def _system(dim):
     """(cfg, sim, carry) set up once per dimension, with the bias correction on (it has the
-    larger h, so its neighbour list also serves the uncorrected variant)."""
+    larger h, so its neighbour list also serves the uncorrected variant). These systems are
+    valid runs: a refusal by ``setup`` is a regression and fails every test that uses it
+    (the error kept, so the set-up is not retried per test)."""
     if dim not in _SYSTEMS:
         n_side, n_ngb = SYSTEMS[dim]
         cfg = Config(
@@ -120,7 +122,7 @@ def _system(dim):
         except ConfigError as err:
             _SYSTEMS[dim] = err
     if isinstance(_SYSTEMS[dim], ConfigError):
-        pytest.skip(f"setup(dim={dim}) refuses the run: {_SYSTEMS[dim]}")
+        pytest.fail(f"setup(dim={dim}) refuses a valid run: {_SYSTEMS[dim]}")
     return _SYSTEMS[dim]
 
 
