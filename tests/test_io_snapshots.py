@@ -236,7 +236,8 @@ def test_list_snapshots_sorted_and_filtered(tmp_path, rng):
 
 @pytest.mark.filterwarnings("ignore:Assuming default value", "ignore:Unable to infer units")
 def test_loads_in_pynbody(tmp_path, rng):
-    pynbody = pytest.importorskip("pynbody", reason="pynbody not installed")
+    import pynbody  # a test dependency (pyproject's `test` extra): missing is a failure
+
     fields = _fields(rng, 64, 3, np.float64)
     path = _write(tmp_path / "snapshot_0000.hdf5", fields, 3)
     sim = pynbody.load(str(path))
@@ -249,7 +250,8 @@ def test_loads_in_pynbody(tmp_path, rng):
 
 
 def test_loads_in_yt(tmp_path, rng):
-    yt = pytest.importorskip("yt", reason="yt not installed")
+    import yt  # a test dependency (pyproject's `test` extra): missing is a failure
+
     fields = _fields(rng, 64, 3, np.float64)
     path = _write(tmp_path / "snapshot_0000.hdf5", fields, 3)
     ds = yt.load(str(path))
