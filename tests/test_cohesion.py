@@ -186,9 +186,16 @@ def test_start_keeps_T_and_reports_the_split_pressure():
     s, cfg = carry.state, sim.cfg
     np.testing.assert_allclose(s.T, T_HOT, rtol=1e-13)
     np.testing.assert_allclose(s.u, cfg.k_B * T_HOT - cfg.a * s.rho_coh, rtol=1e-13)
-    P = eos.thermal_pressure(s.rho, s.T, cfg.b, cfg.k_B) - cfg.a * s.rho_coh**2
+    # the van der Waals pressure (paper Eq. 11) written out, its cohesive part from rho_bar,
+    # at the T the run was given. rtol 1e-13: float64 rounding of a few terms of order 1
+    # (P from 0.15 to 2.5 here). a rho^2 in place of a rho_bar^2 would be off by
+    # a |rho^2 - rho_bar^2|, up to P itself here: the jittered start has rho and rho_bar
+    # apart by up to 0.51 (measured), which the assert after it keeps above 0.1
+    rho, rho_coh = np.asarray(s.rho), np.asarray(s.rho_coh)
+    P = rho * cfg.k_B * T_HOT / (1.0 - cfg.b * rho) - cfg.a * rho_coh**2
     np.testing.assert_allclose(s.P, P, rtol=1e-13)
-    np.testing.assert_allclose(s.c, np.sqrt(2 * cfg.k_B * s.T) / (1 - cfg.b * s.rho), rtol=1e-13)
+    assert np.max(np.abs(rho - rho_coh)) > 0.1
+    np.testing.assert_allclose(s.c, np.sqrt(2 * cfg.k_B * T_HOT) / (1 - cfg.b * rho), rtol=1e-13)
 
 
 @pytest.mark.slow
