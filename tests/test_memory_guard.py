@@ -3,6 +3,7 @@ every path that allocates neighbour lists refused in one line when they cannot f
 growth after an overflow, restart, ensembles (all members at once) and the glass builder."""
 
 import json
+import math
 import re
 import types
 
@@ -121,16 +122,45 @@ def test_restart_is_checked(tmp_path, capsys):
 
 
 def test_ensemble_counts_every_member(slabs):
-    # a limit between the estimates of two and of three members: three are refused at once
+    # The guard's figure for m members, written out here from the list layout (not taken
+    # from memory.estimate): the compilation's fixed part once plus the fitted factor times
+    # m members' buffers, each member's counted as lists slots x 5 bytes (an int32 index and
+    # a bool mask per slot), pass temporaries slots x PASS_BYTES_PER_FLOAT float64s, state
+    # N x STATE_FLOATS float64s and the one-level search the fill's figure (checked against
+    # XLA's buffer assignment above). A limit at 2.5 members' figure: three members are
+    # refused at once, and the refusal reports three members' figure and the parts.
     pos, mass = slabs
     # one level: the set-up's first lists (one level, 1.3 times the first h) then stay below
     # the limit of 2.5 final members, so the refusal is the batch's
     cfg = Config(dim=2, n_ngb=20, compact_skin=None)
     spec = setup(cfg, pos, mass, T=0.8)[0].spec
-    two, three = (memory.estimate(spec, len(pos), 2, 8, members=b).bytes for b in (2, 3))
-    limit = 0.5 * (two + three) / 1e9
-    with pytest.raises(ConfigError, match=r"^3 members of N = \d+ needs about"):
+    assert not spec.two_level and not spec.split
+    n, slots, itemsize = len(pos), spec.slots(len(pos)), 8  # float64
+    lists = 5 * slots
+    passes = slots * memory.PASS_BYTES_PER_FLOAT * itemsize
+    state = n * memory.STATE_FLOATS * itemsize
+    search = cell_fill.fill_bytes(spec.grid, n, slots)
+    per_member = search + lists + passes + state
+
+    def figure(members):
+        return memory.ONE_LEVEL_FIXED_BYTES + memory.ONE_LEVEL_PEAK_FACTOR * members * per_member
+
+    limit = figure(2.5) / 1e9
+    with pytest.raises(ConfigError, match=rf"^3 members of N = {n} needs about") as err:
         setup_ensemble(cfg.replace(memory_limit_gb=limit), pos, mass, T=[0.7, 0.8, 0.9])
+    msg = str(err.value)
+    # the members the reported figure counts: (needed - fixed) / (factor x one member's
+    # buffers). The message prints GB to 3 significant digits (0.736 GB here), so needed is
+    # known to half a unit of the third digit, 0.5 MB: 0.04 of a member's 12 MB (measured)
+    text = re.search(r"needs about ([0-9.e+-]+) GB", msg)[1]
+    needed = float(text) * 1e9
+    half_digit = 0.5 * 10.0 ** (math.floor(math.log10(float(text))) - 2) * 1e9
+    one = memory.ONE_LEVEL_PEAK_FACTOR * per_member
+    counted = (needed - memory.ONE_LEVEL_FIXED_BYTES) / one
+    assert counted == pytest.approx(3.0, abs=half_digit / one + 1e-9)
+    parts = (("neighbour search", search), ("lists", lists), ("passes", passes), ("state", state))
+    for name, part in parts:
+        assert f"{name} {part / 1e9:.3g} GB" in msg, msg
 
 
 def test_glass_builder_is_checked():
