@@ -258,7 +258,7 @@ def test_a_support_beyond_half_the_box_is_refused_and_flagged_by_the_step_check(
     is 0.271 L (measured), so λ = 1.5 passes (0.407 L < L/2) and λ = 2 is refused at set-up
     with one line. The step's own check (``step.failure_checks``, run after every step)
     passes the start and flags (errors.SUPPORT) exactly the particle whose h is raised to
-    0.34 L. A run driven to that point is not tested here."""
+    0.34 L. A run driven to that point is in tests/test_run_stops.py."""
     from jaxsph.engine import errors, step
     from jaxsph.scenes.start import setup_scene
 
