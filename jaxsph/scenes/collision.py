@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from jaxsph.scenes.lattice import layer, layer_cells
-from jaxsph.scenes.registry import Scene, SceneSetup, register, split
+from jaxsph.scenes.registry import Scene, SceneSetup, register, scene_start, split
 
 KEYS = {"rho_liquid": "float", "rho_vapour": "float", "width": "float", "v_impact": "float"}
 
@@ -86,20 +86,7 @@ def build(params: dict[str, Any]) -> SceneSetup:
     )
     vel = np.zeros_like(pos)
     vel[:, 0] = side * p["v_impact"]
-    return SceneSetup(
-        name="collision",
-        config=cfg,
-        pos=pos,
-        mass=np.full(len(pos), mass),
-        u=None,
-        T=cfg.T0,
-        t_end=p["t_end"],
-        out_every=p["out_every"],
-        dtype=p["dtype"],
-        seed=p["seed"],
-        parameters=dict(params),
-        vel=vel,
-    )
+    return scene_start("collision", params, cfg, pos, mass, vel=vel)
 
 
 COLLISION = register(

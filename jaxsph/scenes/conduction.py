@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from jaxsph.presets import scene_presets
-from jaxsph.scenes.registry import Scene, SceneSetup, particle_mass, register, split
+from jaxsph.scenes.registry import Scene, SceneSetup, particle_mass, register, scene_start, split
 
 KEYS = {"T_left": "float", "T_right": "float"}
 
@@ -65,18 +65,8 @@ def build(name: str, params: dict[str, Any]) -> SceneSetup:
     )
     T_init = step_temperature(pos[:, 0], cfg.box, p["T_left"], p["T_right"])
     u = cfg.k_B * T_init - cfg.a * p["rho0"]
-    return SceneSetup(
-        name=name,
-        config=cfg,
-        pos=pos,
-        mass=particle_mass(p["rho0"], cfg.box, cfg.dim, p["n"]),
-        u=u,
-        T=None,
-        t_end=p["t_end"],
-        out_every=p["out_every"],
-        dtype=p["dtype"],
-        seed=p["seed"],
-        parameters=dict(params),
+    return scene_start(
+        name, params, cfg, pos, particle_mass(p["rho0"], cfg.box, cfg.dim, p["n"]), u=u
     )
 
 

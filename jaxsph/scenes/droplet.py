@@ -30,7 +30,7 @@ import numpy as np
 
 from jaxsph.config import ConfigError
 from jaxsph.physics.kernel import volume_factor
-from jaxsph.scenes.registry import Scene, SceneSetup, register, split
+from jaxsph.scenes.registry import Scene, SceneSetup, register, scene_start, split
 from jaxsph.scenes.slab import binodal_where_zero
 
 KEYS = {
@@ -183,18 +183,17 @@ def build(name: str, params: dict[str, Any], coalescence: bool = False) -> Scene
     )  # fmt: skip
     rho0 = m * len(pos) / box**cfg.dim
     T_start = cfg.T0 if cfg.quench_from is None else cfg.quench_from
-    return SceneSetup(
-        name=name,
-        config=cfg,
-        pos=pos,
-        mass=np.full(pos.shape[0], m),
-        u=None,
+    return scene_start(
+        name,
+        params,
+        cfg,
+        pos,
+        m,
         T=T_start,
-        t_end=p["t_end"],
-        out_every=p["out_every"],
-        dtype=p["dtype"],
-        seed=p["seed"],
-        parameters={**params, "rho_liq": rho_l, "rho_vap": rho_v, "rho0": rho0, "n": len(pos)},
+        rho_liq=rho_l,
+        rho_vap=rho_v,
+        rho0=rho0,
+        n=len(pos),
     )
 
 

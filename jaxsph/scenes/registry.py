@@ -67,6 +67,39 @@ class SceneSetup:
     vel: np.ndarray | None = None
 
 
+def scene_start(
+    name: str,
+    params: Mapping[str, Any],
+    cfg: Config,
+    pos,
+    mass,
+    *,
+    u=None,
+    T=None,
+    vel=None,
+    **derived,
+) -> SceneSetup:
+    """A scene's :class:`SceneSetup` from its resolved ``params`` and their ``cfg``: the output
+    times, dtype and seed are the parameters'; ``mass`` is one number for every particle or
+    [N]; with ``u`` None the run starts at ``T`` (default T0); ``parameters`` are ``params``
+    with the ``derived`` values added (e.g. the binodal densities a scene picked)."""
+    mass = np.full(len(pos), mass) if np.ndim(mass) == 0 else mass
+    return SceneSetup(
+        name=name,
+        config=cfg,
+        pos=pos,
+        mass=mass,
+        u=u,
+        T=(cfg.T0 if T is None else T) if u is None else None,
+        t_end=params["t_end"],
+        out_every=params["out_every"],
+        dtype=params["dtype"],
+        seed=params["seed"],
+        parameters={**params, **derived},
+        vel=vel,
+    )
+
+
 @dataclasses.dataclass(frozen=True)
 class Scene:
     """A named scene.

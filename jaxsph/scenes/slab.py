@@ -23,10 +23,8 @@ from __future__ import annotations
 
 from typing import Any
 
-import numpy as np
-
 from jaxsph.config import ConfigError
-from jaxsph.scenes.registry import Scene, SceneSetup, register, split
+from jaxsph.scenes.registry import Scene, SceneSetup, register, scene_start, split
 
 KEYS = {"rho_liq": "float", "rho_vap": "float", "jitter": "float", "bulk_margin": "float"}
 
@@ -130,19 +128,7 @@ def build(name: str, params: dict[str, Any]) -> SceneSetup:
     pos, m, _, _ = coexisting_slab(
         p["n"], cfg.dim, rho_l, rho_v, p["rho0"], box=cfg.box, jitter=p["jitter"], seed=p["seed"]
     )
-    return SceneSetup(
-        name=name,
-        config=cfg,
-        pos=pos,
-        mass=np.full(pos.shape[0], m),
-        u=None,
-        T=cfg.T0,
-        t_end=p["t_end"],
-        out_every=p["out_every"],
-        dtype=p["dtype"],
-        seed=p["seed"],
-        parameters={**params, "rho_liq": rho_l, "rho_vap": rho_v},
-    )
+    return scene_start(name, params, cfg, pos, m, rho_liq=rho_l, rho_vap=rho_v)
 
 
 def series_row(

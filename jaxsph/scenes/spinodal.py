@@ -33,7 +33,7 @@ from typing import Any
 from jaxsph.config import ConfigError
 from jaxsph.presets import PAPER_T0S as PAPER_T0S  # the paper's quench temperatures
 from jaxsph.presets import scene_presets
-from jaxsph.scenes.registry import Scene, SceneSetup, particle_mass, register, split
+from jaxsph.scenes.registry import Scene, SceneSetup, particle_mass, register, scene_start, split
 
 #: The paper's glass noise sigma_rho/rho (docs/equations.md §10: 5.7e-4 absolute at rho0 = 0.5).
 PAPER_GLASS_NOISE = 1.1e-3
@@ -94,19 +94,7 @@ def build(name: str, params: dict[str, Any]) -> SceneSetup:
         noise_target=noise or None,
         memory_limit_gb=cfg.memory_limit_gb,
     )
-    return SceneSetup(
-        name=name,
-        config=cfg,
-        pos=pos,
-        mass=particle_mass(p["rho0"], cfg.box, cfg.dim, p["n"]),
-        u=None,
-        T=cfg.T0,
-        t_end=p["t_end"],
-        out_every=p["out_every"],
-        dtype=p["dtype"],
-        seed=p["seed"],
-        parameters=dict(params),
-    )
+    return scene_start(name, params, cfg, pos, particle_mass(p["rho0"], cfg.box, cfg.dim, p["n"]))
 
 
 def member_dir(T0: float) -> str:
