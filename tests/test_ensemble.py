@@ -1,5 +1,7 @@
 """vmap ensembles: every member equals its unbatched run; branches stay branches; overflow."""
 
+import functools
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -99,6 +101,25 @@ def test_gradient_of_each_member_equals_the_single_gradient():
     for b in range(2):
         assert float(g[b]) == pytest.approx(float(jax.grad(alone)(kappas[b])), rel=1e-10)
     assert float(g[0]) < 0  # conduction smooths T: a real, non-zero gradient
+
+
+def test_check_takes_a_batched_carry_and_names_the_failing_member():
+    """``check`` of a batch: each member is checked in turn and the error names the member.
+    Two unbatched runs of the same static conduction system are stacked as a batch: one
+    healthy, one whose κ (1e4 times larger) puts the fixed Δt (1e-3) far above the explicit
+    conduction limit, which stops it at step 1."""
+    pos = _pos(3)
+    u = 0.9 + 0.2 * (pos[:, 0] < 0.5)
+    cfg = Config(dim=2, n_ngb=20, fixed_particles=True, fixed_dt=True, dt_max=1e-3, kappa=0.01)
+    sim, start = jaxsph.setup(cfg, pos, 0.5 / len(pos), u=u)
+    ok = sim.run_steps(start, cfg.params(), 5)
+    bad = sim.run_steps(start, cfg.params()._replace(kappa=jnp.asarray(100.0)), 5)
+    stack = functools.partial(jax.tree.map, lambda *xs: jnp.stack(xs))
+    assert jaxsph.check(stack(ok, ok), 5, start=stack(start, start)) is not None
+    with pytest.raises(jaxsph.SimulationError, match="^member 1: run stopped at step 1"):
+        jaxsph.check(stack(ok, bad))
+    with pytest.raises(jaxsph.SimulationError, match="^member 0: rollout took 5 of 6 steps"):
+        jaxsph.check(stack(ok, ok), 6, start=stack(start, start))
 
 
 def test_bad_ensembles_are_refused_in_one_line():

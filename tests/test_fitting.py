@@ -42,6 +42,24 @@ def test_alpha_recovered_from_a_kinetic_energy_curve():
     assert abs(fit.value - 1.0) < 1e-2, fit
 
 
+def test_a_trial_value_whose_run_fails_gives_a_nan_loss_not_a_truncated_one():
+    """The loss reads the run's health: at κ = 100 the fixed Δt (1e-3) is far above the
+    explicit conduction limit, the run stops at its first step and the loss is NaN; at the
+    measured κ the same compiled loss is exactly 0 (the measurement is its own model)."""
+    pos = jaxsph.lattice(8, 2, jitter=0.1, seed=0)
+    u = 0.9 + 0.2 * (pos[:, 0] < 0.5)
+    cfg = jaxsph.Config(dim=2, n_ngb=20, fixed_particles=True, fixed_dt=True, dt_max=1e-3)
+    sim, carry = jaxsph.setup(cfg, pos, 0.5 / len(pos), u=u)
+    model = jax.jit(lambda p: fitting.conduction_temperature(sim, carry, p, 16))
+    T_measured = model(cfg.params())
+    assert np.all(np.isfinite(np.asarray(T_measured)))
+    loss = jax.jit(fitting.conduction_loss(sim, carry, T_measured, 16))
+    assert float(loss(jax.numpy.asarray(cfg.kappa))) == 0.0
+    assert np.isnan(float(loss(jax.numpy.asarray(100.0))))
+    bad = model(cfg.params()._replace(kappa=jax.numpy.asarray(100.0)))
+    assert np.all(np.isnan(np.asarray(bad)))
+
+
 def test_fit_parameter_on_a_closed_form_loss():
     # log-space L-BFGS and Adam on (log x - log 2)^2
     import jax.numpy as jnp

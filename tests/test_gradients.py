@@ -13,7 +13,7 @@ import jaxsph
 from jaxsph.config import Config, ConfigError
 from jaxsph.core.state import kinetic_energy
 from jaxsph.engine import errors
-from jaxsph.engine.differentiable import check, healthy, rollout
+from jaxsph.engine.differentiable import check, healthy, rollout, trouble
 
 from ._systems import jittered, setup_system
 
@@ -224,8 +224,13 @@ def test_failure_and_neighbour_trouble_are_reported():
     flagged = carry._replace(nbrs=carry.nbrs._replace(overflow=jnp.asarray(True)))
     out = run(flagged, p0)
     assert int(out.state.step) == 0
-    with pytest.raises(errors.NeighbourListError, match="overflowed at step 0.*sim.grown"):
+    with pytest.raises(errors.NeighbourListError, match="overflowed at step 0.*sim.regrown"):
         check(out)
+    # the one call the message names: lists sized from what the run met, at least as wide
+    # as before, and the start with fresh (untroubled) lists of that size
+    bigger, again = sim.regrown(out, flagged)
+    assert bigger.spec.k_max >= sim.spec.k_max and not bool(trouble(again))
+    np.testing.assert_array_equal(again.state.pos, carry.state.pos)
     good = run(carry, p0)
     assert check(good, N_STEPS, start=carry) is good
     with pytest.raises(errors.SimulationError, match=f"took {N_STEPS} of {N_STEPS + 1}"):

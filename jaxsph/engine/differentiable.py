@@ -47,7 +47,8 @@ def healthy(carry: Carry):
 def check(carry: Carry, n_steps: int | None = None, *, start: Carry | None = None) -> Carry:
     """Raise on the host if a rollout did not complete; return ``carry`` otherwise.
 
-    **Arguments:** ``carry``: the output of :func:`rollout` (concrete, not traced);
+    **Arguments:** ``carry``: the output of :func:`rollout` (concrete, not traced), or a
+    batched carry of an ensemble (each member is checked, the error names the member);
     ``n_steps`` and ``start`` (optional): the requested number of steps and the input carry,
     to also check that ``carry.state.step == start.state.step + n_steps``.
 
@@ -56,6 +57,18 @@ def check(carry: Carry, n_steps: int | None = None, *, start: Carry | None = Non
     :class:`~jaxsph.engine.errors.NeighbourListError` when the neighbour list overflowed or became
     too short (grow the simulation and rerun).
     """
+    if jnp.ndim(carry.status.code) > 0:  # a batched carry: each member in turn
+        for b in range(carry.status.code.shape[0]):
+            one = jax.tree.map(lambda x, b=b: x[b], carry)
+            first = None if start is None else jax.tree.map(lambda x, b=b: x[b], start)
+            try:
+                check(one, n_steps, start=first)
+            except errors.SimulationError as err:
+                raise type(err)(
+                    f"member {b}: {err}", code=err.code, step=err.step, time=err.time,
+                    count=err.count, particles=err.particles,
+                ) from None  # fmt: skip
+        return carry
     errors.raise_if_failed(carry.status)
     errors.raise_if_neighbour_trouble(
         carry.nbrs.overflow, carry.nbrs.cutoff_short, carry.state.step, carry.state.time

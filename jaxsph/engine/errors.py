@@ -95,7 +95,7 @@ NEIGHBOURS = 32
 
 class NeighbourListError(SimulationError):
     """A pure run stopped because its neighbour list overflowed or became too short; rerun
-    with a larger one (``sim.grown(carry.nbrs, carry.state)``)."""
+    with a larger one (:meth:`~jaxsph.engine.simulation.Simulation.regrown`)."""
 
 
 def raise_if_neighbour_trouble(overflow, cutoff_short, step, time) -> None:
@@ -108,8 +108,7 @@ def raise_if_neighbour_trouble(overflow, cutoff_short, step, time) -> None:
         what = "overflowed and became too short"
     msg = (
         f"the neighbour list {what} at step {int(step)}, t = {float(time):.6g}; the steps "
-        "after it were skipped. Rerun with a larger list: sim = sim.grown(out.nbrs, "
-        "out.state); carry = carry._replace(nbrs=sim.fresh_neighbours(carry.state))"
+        "after it were skipped. Rerun with a larger list: sim, start = sim.regrown(out, start)"
     )
     raise NeighbourListError(
         msg, code=NEIGHBOURS, step=int(step), time=float(time), count=0, particles=[]

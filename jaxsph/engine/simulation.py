@@ -62,6 +62,16 @@ class Simulation:
         """A simulation with a larger neighbour spec after ``nbrs`` reported trouble."""
         return Simulation(self.cfg, grown_spec(self.cfg, self.spec, nbrs, state), self.n)
 
+    def regrown(self, out: Carry, start: Carry) -> tuple[Simulation, Carry]:
+        """After a pure run from ``start`` (:func:`~jaxsph.engine.differentiable.rollout`)
+        ended with neighbour-list trouble in ``out``: a simulation whose lists hold what
+        ``out`` met, and ``start`` with fresh lists of it, to rerun with::
+
+            sim, start = sim.regrown(out, start)
+        """
+        sim = self.grown(out.nbrs, out.state)
+        return sim, start._replace(nbrs=sim.fresh_neighbours(start.state))
+
     def widened(self, nbrs: Neighbours) -> Simulation:
         """A simulation with more room in every neighbour list (see
         :func:`~jaxsph.engine.sizing.widened_spec`)."""

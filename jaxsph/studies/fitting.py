@@ -32,6 +32,7 @@ import optax
 
 from jaxsph.config import Params
 from jaxsph.core.state import kinetic_energy
+from jaxsph.engine.differentiable import healthy
 from jaxsph.engine.differentiable import rollout as _rollout
 
 __all__ = [
@@ -149,7 +150,11 @@ def fit_parameter(
         y_new, state, value, grad = step(y, state)
         losses.append(float(value))  # the loss at y (before this step)
         if not np.isfinite(losses[-1]):
-            raise FloatingPointError(f"fit: loss is {losses[-1]} at x = {float(to_x(y[0]))!r}")
+            raise FloatingPointError(
+                f"fit: loss is {losses[-1]} at x = {float(to_x(y[0]))!r}: the run failed or its "
+                "neighbour list overflowed there (its observable is NaN); start elsewhere, or "
+                "check the run at that value with jaxsph.check(jaxsph.rollout(...))"
+            )
         if abs(float(grad[0])) < gtol or losses[-1] <= ftol:
             converged, it = True, it - 1
             break
@@ -198,9 +203,12 @@ def conduction_temperature(sim, carry, params: Params, n_steps: int, *, n_bins=N
     :func:`jaxsph.setup_scene`; ``params``: the run's :class:`~jaxsph.config.Params`;
     ``n_steps``: a Python int.
 
-    **Returns:** a JAX array, differentiable in ``params``.
+    **Returns:** a JAX array, differentiable in ``params``; NaN when the run failed or its
+    neighbour list overflowed (:func:`~jaxsph.engine.differentiable.healthy`), so a loss
+    never sees a truncated run.
     """
-    T = _run(sim, carry, params, n_steps).state.T
+    out = _run(sim, carry, params, n_steps)
+    T = jnp.where(healthy(out), out.state.T, jnp.nan)  # a failed run: NaN, never truncated
     if n_bins is None:
         return T
     m = _bin_matrix(carry.state.pos[:, 0], n_bins, sim.cfg.box, T.dtype)
@@ -276,12 +284,14 @@ def kinetic_energy_curve(
     (:func:`jaxsph.rollout`; 0 compiles fastest, holds every step for reverse mode).
 
     **Returns:** ``(t, E)``: the sample times and kinetic energies, JAX arrays [n_samples],
-    differentiable in ``params``.
+    differentiable in ``params``; E is NaN from the first sample after a failure or a
+    neighbour-list overflow on.
     """
 
     def segment(c, _):
         c = _run(sim, c, params, steps_per_sample, levels)
-        return c, (c.state.time, kinetic_energy(c.state))
+        # from a failure on the samples are NaN (the steps after it were skipped)
+        return c, (c.state.time, jnp.where(healthy(c), kinetic_energy(c.state), jnp.nan))
 
     _, (t, e) = jax.lax.scan(segment, carry, None, length=n_samples)
     return t, e
