@@ -293,7 +293,8 @@ def test_estimate_line_comes_before_the_steps_and_leaves_the_run_unchanged(
     out = tmp_path / "sd"
     argv = ["run", "spinodal", *sets(T0=0.75), "--out", str(out), "--estimate"]
     assert main(argv) == 0
-    err = capsys.readouterr().err.splitlines()
+    progress = ("jaxsph: t = ", "jaxsph: member ")  # plain progress lines, off a terminal
+    err = [x for x in capsys.readouterr().err.splitlines() if not x.startswith(progress)]
     assert err[0] == f"jaxsph: running spinodal into {out}"
     line = err[1]
     assert line.startswith(f"jaxsph: estimate ({out}): memory ") and "GB available" in line
@@ -479,6 +480,25 @@ def test_progress_line_shows_time_rate_and_eta():
     text = stream.getvalue()
     assert text.startswith("\rt = 0.5 / 1") and "steps/s" in text and "ETA" in text
     assert text.endswith("\n")
+
+
+def test_progress_off_a_terminal_is_plain_lines_and_names_the_member():
+    stream = io.StringIO()  # not a terminal: a notebook or a log
+    line = ProgressLine(stream, members=2, every=0.0)
+    line(0.1, 10, 1.0)  # the first output of member 1: the reference of its rate
+    line(0.5, 50, 1.0)
+    line(0.1, 12, 1.0)  # the step count falls back: member 2 starts, its rate restarts
+    line(1.0, 102, 1.0)
+    line.close()
+    lines = stream.getvalue().splitlines()
+    assert len(lines) == 2 and "\r" not in stream.getvalue()
+    assert lines[0].startswith("jaxsph: member 1 of 2: t = 0.5 / 1 ")
+    assert lines[1].startswith("jaxsph: member 2 of 2: t = 1 / 1 ") and "ETA 0m00s" in lines[1]
+    quiet = io.StringIO()
+    slow = ProgressLine(quiet, every=3600.0)  # at most one line an hour: none in this test
+    slow(0.0, 0, 1.0)
+    slow(0.5, 5, 1.0)
+    assert quiet.getvalue() == ""
 
 
 @pytest.mark.slow

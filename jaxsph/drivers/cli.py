@@ -210,12 +210,13 @@ def _cmd_run(args) -> int:
     from jaxsph.drivers import launch, run
 
     overrides = parse_sets(args.sets)
-    progress = ProgressLine(sys.stderr) if _show_progress(args.quiet) else None
-    started = time.perf_counter()
+    progress = None if args.quiet else ProgressLine(sys.stderr)
     if args.restart is not None:
         results = _restart(args, overrides, progress)
     else:
         name, preset, params = _resolve(args.scene, overrides, args.preset)
+        if progress is not None:
+            progress.members = _members_in_turn(name, params)
         _enable_dtype(params["dtype"])
         out = Path(args.out) if args.out else _default_out(name)
         _say(args.quiet, f"jaxsph: running {name}{_preset_note(preset, params)} into {out}")
@@ -233,14 +234,24 @@ def _cmd_run(args) -> int:
         finally:
             if progress is not None:
                 progress.close()
-    wall = time.perf_counter() - started
-    for r in results:
+    for r in results:  # each run's own wall time (a batched sweep's members share theirs)
         _say(
             args.quiet,
             f"jaxsph: done {r.outdir}: N = {r.n}, t = {r.time:.6g}, {r.steps} steps, "
-            f"{wall:.1f} s; report {r.outdir / 'report.md'}",
+            f"{r.wall_s:.1f} s; report {r.outdir / 'report.md'}",
         )
     return 0
+
+
+def _members_in_turn(name: str, params) -> int:
+    """How many runs the progress line sees one after another: a sweep's members, unless
+    they run batched (one run)."""
+    from jaxsph.scenes import registry
+
+    spec = registry.get_scene(name)
+    if spec.members is None or params.get("batched"):
+        return 1
+    return len(spec.members(dict(params)))
 
 
 def _restart(args, overrides, progress):
@@ -425,32 +436,46 @@ def _say(quiet: bool, message: str) -> None:
         print(message, file=sys.stderr)
 
 
-def _show_progress(quiet: bool) -> bool:
-    return not quiet and sys.stderr.isatty()
-
-
 class ProgressLine:
-    """``\\r``-updated progress on a terminal: simulated time, steps/s and ETA."""
+    """Progress of a run: simulated time, steps/s and ETA, after every output.
 
-    def __init__(self, stream):
+    On a terminal one line is updated in place; elsewhere (a notebook, a batch log) a plain
+    line is written at most every ``every`` seconds. ``members`` > 1: the runs of a sweep,
+    one after another; each new run (its step count back to that of a start) restarts the
+    rate and the ETA, and the line says which member it is.
+    """
+
+    def __init__(self, stream, *, members: int = 1, every: float = 10.0, tty=None):
         self.stream = stream
+        self.tty = bool(stream.isatty()) if tty is None else tty
+        self.members, self.every = members, every
+        self.member = 0
         self.start = None
+        self.last_step = -1
+        self.printed = -math.inf
         self.shown = False
 
     def __call__(self, t: float, step: int, t_end: float) -> None:
         now = time.perf_counter()
-        if self.start is None:
-            self.start = (now, t, step)
+        if self.start is None or step < self.last_step:  # the first output of a run
+            self.close()
+            self.member += 1
+            self.start, self.last_step, self.printed = (now, t, step), step, now
             return
+        self.last_step = step
         wall0, t0, step0 = self.start
         elapsed = max(now - wall0, 1e-9)
         rate = (step - step0) / elapsed
         eta = (t_end - t) * elapsed / (t - t0) if t > t0 else math.inf
-        self.stream.write(
-            f"\rt = {t:.4g} / {t_end:.4g}  {rate:7.1f} steps/s  ETA {_duration(eta)}   "
-        )
+        who = f"member {self.member} of {self.members}: " if self.members > 1 else ""
+        text = f"{who}t = {t:.4g} / {t_end:.4g}  {rate:7.1f} steps/s  ETA {_duration(eta)}"
+        if self.tty:
+            self.stream.write(f"\r{text}   ")
+            self.shown = True
+        elif now - self.printed >= self.every:
+            self.stream.write(f"jaxsph: {text}\n")
+            self.printed = now
         self.stream.flush()
-        self.shown = True
 
     def close(self) -> None:
         if self.shown:
