@@ -34,3 +34,6 @@ from jaxsph.analysis.thermo import pressure as pressure
 from jaxsph.analysis.thermo import spinodal_curve as spinodal_curve
 from jaxsph.analysis.thermo import spinodal_densities as spinodal_densities
 from jaxsph.analysis.thermo import vapour_density_from_fraction as vapour_density_from_fraction
+from jaxsph.core.lazy import lazy_attributes  # noqa: E402 (submodules not imported above)
+
+__getattr__ = lazy_attributes(__name__)

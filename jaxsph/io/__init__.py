@@ -41,3 +41,7 @@ __all__ = [
     "truncate_after",
     "write_snapshot",
 ]
+
+from jaxsph.core.lazy import lazy_attributes  # noqa: E402 (submodules not imported above)
+
+__getattr__ = lazy_attributes(__name__)

@@ -92,3 +92,7 @@ __all__ = [
     "scene_parameters",
     "write_report",
 ]
+
+from jaxsph.core.lazy import lazy_attributes  # noqa: E402 (submodules not imported above)
+
+__getattr__ = lazy_attributes(__name__)

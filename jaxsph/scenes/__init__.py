@@ -23,3 +23,7 @@ __all__ = [
     "slab",
     "spinodal",
 ]
+
+from jaxsph.core.lazy import lazy_attributes  # noqa: E402 (submodules not imported above)
+
+__getattr__ = lazy_attributes(__name__)
