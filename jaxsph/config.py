@@ -10,9 +10,11 @@ from __future__ import annotations
 import dataclasses
 from typing import NamedTuple
 
+import jax
 import jax.numpy as jnp
+import numpy as np
 
-from .kernel import nominal_h
+from jaxsph.physics.kernel import nominal_h
 
 
 class ConfigError(ValueError):
@@ -49,6 +51,33 @@ class Params(NamedTuple):
 MEMBER_FIELDS = tuple(k for k in Params._fields if k not in ("thermostat_tau", "quench_from"))
 
 
+#: The float types a run computes in.
+DTYPES = ("float32", "float64")
+
+
+def run_dtype(dtype=None) -> np.dtype:
+    """The one dtype rule of every entry point: ``dtype`` (a name, "float32" or "float64", or
+    a numpy/JAX float type), by default float64 when JAX has x64 on and float32 otherwise.
+    float64 needs ``jax.config.update('jax_enable_x64', True)`` first (the command line does
+    this); without it JAX would compute in float32 and say nothing, so that is refused."""
+    x64 = bool(jax.config.read("jax_enable_x64"))
+    if dtype is None:
+        return np.dtype(np.float64 if x64 else np.float32)
+    try:
+        d = np.dtype(dtype)
+    except TypeError:
+        d = None
+    if d is None or d.name not in DTYPES:
+        raise ConfigError(f"invalid dtype = {dtype!r}: allowed {' or '.join(DTYPES)}")
+    if d == np.float64 and not x64:
+        raise ConfigError(
+            "invalid dtype = 'float64': allowed only after "
+            "jax.config.update('jax_enable_x64', True) (the command line does this), "
+            "or use dtype = 'float32'"
+        )
+    return d
+
+
 @dataclasses.dataclass(frozen=True)
 class Config:
     """Everything that defines a run. Defaults: Pütz & Nielaba (2015), docs/equations.md §10.
@@ -65,7 +94,7 @@ class Config:
     - ``thermostat``: apply the scaling thermostat of Eq. 14 at every sync point (False).
     - ``thermostat_tau``: Berendsen relaxation time τ_T of the thermostat (None: the paper's
       scaling thermostat; 0 is the same). Per step λ² = 1 + min(Δt/τ_T, 1)(T0/T_bar - 1), so
-      τ_T ≤ Δt is Eq. 14 to rounding (:mod:`jaxsph.thermostat`).
+      τ_T ≤ Δt is Eq. 14 to rounding (:mod:`jaxsph.physics.thermostat`).
     - ``quench_from``, ``quench_time``, ``quench_exponential``: a finite quench, the target
       T0(t) going from ``quench_from`` T_s (None: no schedule, the constant T0) to ``T0`` over
       τ_q = ``quench_time`` (> 0 with a schedule), linearly (T0 reached at t = τ_q) or, with
@@ -80,7 +109,7 @@ class Config:
       is then exactly −∇ of the energy; False is Gadget-4's, 8% of max |F| off at N_ngb = 40).
     - ``cohesion_range``: λ of the Nugent & Posch (2000) split (1.0: the paper's model, no
       extra pass). λ > 1 takes the cohesive −aρ² of Eq. 11 and −aρ of Eq. 12 from a density
-      ρ̄ summed with support H = λ h, in Lagrangian form (:mod:`jaxsph.cohesion`); the
+      ρ̄ summed with support H = λ h, in Lagrangian form (:mod:`jaxsph.physics.cohesion`); the
       neighbour list then reaches λ times farther (λ^d times the pairs in every pass).
 
     **Time integration** (Eq. 13):
@@ -106,26 +135,26 @@ class Config:
       fraction of the converged mean h, in (0, ``skin``]; it is re-compacted from the standing
       list (one gather) whenever two particles may have closed this gap. None: one level,
       the compact list keeps the skin, no standing list is held and the cell search writes
-      the lists itself (:mod:`jaxsph.cell_fill`, the least memory); every refresh is a cell
-      search. A two-level run whose lists the memory guard refuses is set up with one level
+      the lists itself (:mod:`jaxsph.neighbours.cell_fill`, the least memory); every refresh is a
+      cell search. A two-level run whose lists the memory guard refuses is set up with one level
       instead, with a warning.
       With the cohesion option the skin is λ^d times this (at most ``skin``): a compaction
       of its long list costs about λ^d times more, the skin's extra pairs relatively less
       (liquid slabs, per step: 1.37x in 2D with λ = 2, 1.03x in 3D with λ = 1.5).
-      See :mod:`jaxsph.neighbours`.
+      See :mod:`jaxsph.neighbours.lists`.
     - ``capacity_multiplier`` (1.15): neighbour capacity over the measured maximum.
     - ``neighbour_blocks`` (3): at most this many row blocks of different widths in the
       neighbour list, particles sorted by neighbour count (a liquid and its vapour differ by a
       factor of up to 30); 1 pads every row to the largest count. See
-      :mod:`jaxsph.neighbours` for the planning rule.
+      :mod:`jaxsph.neighbours.lists` for the planning rule.
     - ``memory_limit_gb`` (None: the available memory, a GPU's own): a run whose neighbour
       lists and state are estimated to need more is refused with a one-line error before it
-      allocates (:mod:`jaxsph.memory`); the glass builder, growth, restarts and ensembles
+      allocates (:mod:`jaxsph.engine.memory`); the glass builder, growth, restarts and ensembles
       are checked the same way.
 
     **Devices**:
     - ``devices`` (0: all local devices): how many of this process's devices a batched
-      sweep's ensemble is sharded over (:class:`jaxsph.ensemble.Ensemble`); single runs use
+      sweep's ensemble is sharded over (:class:`jaxsph.engine.ensemble.Ensemble`); single runs use
       one device.
     """
 

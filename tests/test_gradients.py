@@ -9,10 +9,11 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxsph import errors, integrate
+import jaxsph
 from jaxsph.config import Config, ConfigError
-from jaxsph.differentiable import check, healthy, rollout
-from jaxsph.state import kinetic_energy
+from jaxsph.core.state import kinetic_energy
+from jaxsph.engine import errors
+from jaxsph.engine.differentiable import check, healthy, rollout, trouble
 
 from ._systems import jittered, setup_system
 
@@ -52,7 +53,7 @@ def _problem():
     T = T0 + DT_AMP * np.sin(2 * np.pi * pos[:, 1])
     vel = np.random.default_rng(5).normal(0.0, 0.05, pos.shape)
     vel -= vel.mean(axis=0)
-    sim, carry = integrate.setup(cfg, pos, RHO0 / len(pos), vel=vel, T=T)
+    sim, carry = jaxsph.setup(cfg, pos, RHO0 / len(pos), vel=vel, T=T)
     return cfg, sim, carry
 
 
@@ -168,7 +169,7 @@ def test_compiled_out_parameters_refuse_to_be_differentiated():
     cfg, sim, carry = _problem()
 
     def run(c, which):
-        s = integrate.Simulation(c, sim.spec, sim.n)
+        s = jaxsph.Simulation(c, sim.spec, sim.n)
         p0 = c.params()
 
         def f(x):
@@ -223,8 +224,13 @@ def test_failure_and_neighbour_trouble_are_reported():
     flagged = carry._replace(nbrs=carry.nbrs._replace(overflow=jnp.asarray(True)))
     out = run(flagged, p0)
     assert int(out.state.step) == 0
-    with pytest.raises(errors.NeighbourListError, match="overflowed at step 0.*sim.grown"):
+    with pytest.raises(errors.NeighbourListError, match="overflowed at step 0.*sim.regrown"):
         check(out)
+    # the one call the message names: lists sized from what the run met, at least as wide
+    # as before, and the start with fresh (untroubled) lists of that size
+    bigger, again = sim.regrown(out, flagged)
+    assert bigger.spec.k_max >= sim.spec.k_max and not bool(trouble(again))
+    np.testing.assert_array_equal(again.state.pos, carry.state.pos)
     good = run(carry, p0)
     assert check(good, N_STEPS, start=carry) is good
     with pytest.raises(errors.SimulationError, match=f"took {N_STEPS} of {N_STEPS + 1}"):

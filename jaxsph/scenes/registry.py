@@ -21,8 +21,8 @@ from typing import Any
 
 import numpy as np
 
-from jaxsph.config import Config, ConfigError
-from jaxsph.docs_reference import unknown_key_message
+from jaxsph.config import DTYPES, Config, ConfigError
+from jaxsph.keys import unknown_key_message
 from jaxsph.presets import unknown_preset_message
 
 #: Scene keys every scene has, with their kinds (see :func:`coerce`).
@@ -35,7 +35,6 @@ COMMON_KEYS = {
     "dtype": "str",
 }
 
-DTYPES = ("float32", "float64")
 
 _TRUE = ("true", "yes", "on", "1")
 _FALSE = ("false", "no", "off", "0")
@@ -43,11 +42,11 @@ _FALSE = ("false", "no", "off", "0")
 
 @dataclasses.dataclass(frozen=True)
 class SceneSetup:
-    """What a scene hands to the run driver (see :func:`jaxsph.run.run`).
+    """What a scene hands to the run driver (see :func:`jaxsph.drivers.run.run`).
 
     - ``config``: the run's :class:`Config`; ``pos`` [N, dim] in [0, box); ``mass`` [N].
     - exactly one of ``u`` [N] (specific internal energy) or ``T`` (scalar: u = k T - a rho_i
-      with the SPH density, set by :func:`jaxsph.integrate.setup`).
+      with the SPH density, set by :func:`jaxsph.engine.simulation.setup`).
     - ``t_end``, ``out_every``: output times are k out_every up to t_end (and t_end itself).
     - ``dtype``: "float32" or "float64"; ``seed``: the PRNG seed.
     - ``parameters``: every resolved parameter (Config fields and scene keys), for /Parameters.
@@ -66,6 +65,39 @@ class SceneSetup:
     seed: int
     parameters: dict[str, Any]
     vel: np.ndarray | None = None
+
+
+def scene_start(
+    name: str,
+    params: Mapping[str, Any],
+    cfg: Config,
+    pos,
+    mass,
+    *,
+    u=None,
+    T=None,
+    vel=None,
+    **derived,
+) -> SceneSetup:
+    """A scene's :class:`SceneSetup` from its resolved ``params`` and their ``cfg``: the output
+    times, dtype and seed are the parameters'; ``mass`` is one number for every particle or
+    [N]; with ``u`` None the run starts at ``T`` (default T0); ``parameters`` are ``params``
+    with the ``derived`` values added (e.g. the binodal densities a scene picked)."""
+    mass = np.full(len(pos), mass) if np.ndim(mass) == 0 else mass
+    return SceneSetup(
+        name=name,
+        config=cfg,
+        pos=pos,
+        mass=mass,
+        u=u,
+        T=(cfg.T0 if T is None else T) if u is None else None,
+        t_end=params["t_end"],
+        out_every=params["out_every"],
+        dtype=params["dtype"],
+        seed=params["seed"],
+        parameters={**params, **derived},
+        vel=vel,
+    )
 
 
 @dataclasses.dataclass(frozen=True)
