@@ -1,15 +1,20 @@
 """jaxsph: differentiable SPH of van der Waals fluids in pure JAX.
 
-The public surface, enough for a notebook::
+The public surface, enough for a notebook (this runs as written, in about two minutes on
+two CPU cores)::
 
+    import jax
+    jax.config.update("jax_enable_x64", True)  # the scenes run in float64
     import jaxsph
-    sim, carry = jaxsph.setup_scene("spinodal", dim=2, n=2000)   # a scene's start, one call
-    sim, carry = jaxsph.advance(sim, carry, 0.5)                   # host loop, redoes overflows
-    out = jaxsph.rollout(sim, carry, sim.cfg.params(), 100)        # pure, differentiable run
-    jaxsph.check(out)                                              # raise if it failed
-    ens, c = jaxsph.setup_ensemble(cfg, pos, mass, T=[0.7, 0.8])   # a vmapped batch of runs
-    jaxsph.run_scene("spinodal", jaxsph.scene_parameters("spinodal", dim=2), "runs/sd")
-    snap = jaxsph.read_snapshot("runs/sd/snapshot_0003.hdf5")
+    sim, carry = jaxsph.setup_scene("spinodal", n=400)              # a scene's start, one call
+    sim, carry = jaxsph.advance(sim, carry, 0.05)                   # host loop, redoes overflows
+    out = jaxsph.rollout(sim, carry, sim.cfg.params(), 20)          # pure, differentiable run
+    jaxsph.check(out)                                               # raise if it failed
+    s = jaxsph.build_scene("spinodal", n=400)                       # config, positions, masses
+    ens, c = jaxsph.setup_ensemble(s.config, s.pos, s.mass, T=[0.7, 0.8])  # a vmapped batch
+    params = jaxsph.scene_parameters("spinodal", n=400, t_end=0.05, out_every=0.05)
+    jaxsph.run_scene("spinodal", params, "runs/sd")                 # a run directory
+    snap = jaxsph.read_snapshot("runs/sd/snapshot_0001.hdf5")
 
 The package in layers, each importing only from those before it: :mod:`jaxsph.core` (the
 state pytree), :mod:`jaxsph.neighbours`, :mod:`jaxsph.physics` (one module per term),

@@ -3,6 +3,7 @@
 Marked ``notebooks`` with the notebooks: CI runs them as its own step (``pytest -m notebooks``).
 """
 
+import os
 import re
 import subprocess
 import sys
@@ -22,6 +23,15 @@ def _program(i: int) -> str:
     return "\n".join(BLOCKS[start : i + 1])
 
 
+def _python(program: str, cwd):
+    """``program`` in a fresh interpreter in ``cwd``, as a user would run it."""
+    env = {**os.environ, "MPLBACKEND": "Agg"}
+    return subprocess.run(
+        [sys.executable, "-c", program], cwd=cwd, capture_output=True, text=True, timeout=1800,
+        env=env,
+    )  # fmt: skip
+
+
 @pytest.mark.notebooks
 def test_readme_has_examples():
     assert len(BLOCKS) >= 3 and STANDALONE and STANDALONE[0] == 0
@@ -30,12 +40,23 @@ def test_readme_has_examples():
 @pytest.mark.notebooks
 @pytest.mark.parametrize("i", range(len(BLOCKS)))
 def test_readme_example_runs(i, tmp_path):
-    done = subprocess.run(
-        [sys.executable, "-c", _program(i)],
-        cwd=tmp_path,
-        capture_output=True,
-        text=True,
-        timeout=1800,
-        env={**__import__("os").environ, "MPLBACKEND": "Agg"},
-    )
+    done = _python(_program(i), tmp_path)
     assert done.returncode == 0, f"README example {i} failed:\n{done.stderr[-3000:]}"
+
+
+@pytest.mark.notebooks
+def test_package_docstring_example_runs(tmp_path):
+    """The example at the top of ``jaxsph/__init__.py`` (what ``help(jaxsph)`` shows)."""
+    import jaxsph
+
+    text = jaxsph.__doc__.split("::\n", 1)[1]
+    block = []
+    for line in text.splitlines()[1:]:
+        if line and not line.startswith("    "):
+            break
+        block.append(line[4:])
+    program = "\n".join(block)
+    assert "setup_scene" in program and "run_scene" in program
+    done = _python(program, tmp_path)
+    assert done.returncode == 0, f"the package example failed:\n{done.stderr[-3000:]}"
+    assert (tmp_path / "runs" / "sd" / "snapshot_0001.hdf5").is_file()
