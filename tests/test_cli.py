@@ -467,6 +467,34 @@ def test_output_times_are_multiples_of_out_every():
     assert len(output_times(5.0, 0.1)) == 51
 
 
+@pytest.mark.parametrize(
+    "scene, size",
+    [
+        ("slab", {"n": 600, "n_ngb": 30, "jitter": 0.05}),  # coarser: a density reaches 1/b
+        pytest.param("collision", {}, marks=pytest.mark.slow),
+    ],
+)
+def test_scenes_with_phases_apart_get_their_own_report(scene, size, tmp_path):
+    """A slab (or colliding slabs) reports its own measurements over time beside the
+    binodal at T0, not a demixing it does not have (~45 s for the slab)."""
+    out = tmp_path / scene
+    assert main(["run", scene, *sets(**size), "--out", str(out), "--quiet"]) == 0
+    report = (out / "report.md").read_text()
+    assert f"{scene} measurements over time" in report and "t_D" not in report
+    # the binodal at T0 = 0.8 (docs/equations.md: rho_v = 0.0717, rho_l = 1.457)
+    assert "| binodal rho vapour, liquid at T0 = 0.8 | 0.0717, 1.457 |" in report
+    table = report.split("measurements over time")[1].split("\n\n")[1].splitlines()
+    head, rows = table[0], table[2:]
+    assert len(rows) == 3  # one per output: t = 0, 2e-3, 4e-3
+    if scene == "slab":
+        assert head.startswith("| t | bulk rho liquid | bulk rho vapour |")
+        # it starts at the Maxwell densities: the bulk liquid within 3% of 1.457 (the SPH sum
+        # over a jittered lattice reads high by up to 2.5%, tests/test_slab.py), the vapour too
+        first = [float(v) for v in rows[0].strip("| ").split(" | ")]
+        assert first[1] == pytest.approx(1.4573, rel=0.03)
+        assert first[2] == pytest.approx(0.0717, rel=0.03)
+
+
 def test_progress_line_shows_time_rate_and_eta():
     class Terminal(io.StringIO):
         def isatty(self):

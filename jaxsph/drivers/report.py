@@ -25,6 +25,33 @@ from jaxsph.io import SnapshotError, list_snapshots, read_series, read_snapshot,
 REPORT_NAME = "report.md"
 CONDUCTION_SCENES = ("conduction", "conduction-dynamic")
 
+#: Scenes of phases already apart (an interface from the start): their report is the
+#: evolution of their own series columns (name -> (column, label) pairs), not the demixing.
+INTERFACE_SCENES = {
+    "slab": (
+        ("bulk_rho_liq", "bulk rho liquid"),
+        ("bulk_rho_vap", "bulk rho vapour"),
+        ("bulk_P_liq", "bulk P liquid"),
+        ("bulk_P_vap", "bulk P vapour"),
+        ("bulk_mu_liq", "bulk mu liquid"),
+        ("bulk_mu_vap", "bulk mu vapour"),
+        ("x_liq", "liquid mass fraction"),
+    ),
+    "droplet": (
+        ("drop_R", "R"),
+        ("drop_rho_in", "rho inside"),
+        ("drop_rho_out", "rho outside"),
+        ("drop_P_in", "P inside"),
+        ("drop_P_out", "P outside"),
+        ("drop_delta_P", "Delta P"),
+    ),
+    "collision": (("rho_max", "rho max"), ("T_mean", "mean T"), ("E_kin", "E_kin")),
+}
+INTERFACE_SCENES["coalescence"] = INTERFACE_SCENES["droplet"]
+
+#: Rows of the over-time table of an interface scene (spread over the outputs).
+TABLE_ROWS = 8
+
 
 # ---------------------------------------------------------------------------------------------
 # Diagnostics of one output
@@ -102,6 +129,8 @@ def analyze(outdir, *, wall_s: float | None = None) -> Path:
     table = _table(snaps)
     if params.get("scene") in CONDUCTION_SCENES:
         figures, lines = _conduction(outdir, snaps, params)
+    elif params.get("scene") in INTERFACE_SCENES:
+        figures, lines = _interfaces(outdir, snaps, table, params)
     else:
         figures, lines = _spinodal(outdir, snaps, table, params)
     text = _header(outdir, snaps, params, wall_s, info) + lines + _figure_lines(outdir, figures)
@@ -308,6 +337,42 @@ def _spinodal(outdir: Path, snaps, table, params):
         f"{_fmt(markers.get('t_xi'))} |",
         f"| growth exponent alpha_l, alpha_v after t_xi | {_fit_text(fit_l)}, {_fit_text(fit_v)} |",
     ]
+    return figures, lines
+
+
+def _interfaces(outdir: Path, snaps, table, params):
+    """Figures and report lines of a run whose phases start apart (slab, droplets, colliding
+    slabs): the scene's own measurements over time, with the binodal at T0 beside them."""
+    scene = str(params.get("scene"))
+    T0 = float(params.get("T0", math.nan))
+    rho_v, rho_l = _binodal(T0, params)
+    figures = _density_slices(outdir, snaps, params)
+    t = table["time"]
+    if np.count_nonzero(t > 0) >= 2:
+        figures.append(
+            analysis.plot_kinetic_energy(t[t > 0], table["E_kin"][t > 0], outdir / "e_kin.png")
+        )
+    b = float(params.get("b", 0.5))
+    lines = [
+        f"| binodal rho vapour, liquid at T0 = {T0:g} | {_fmt(rho_v)}, {_fmt(rho_l)} |",
+        f"| 1/b (no density reaches it) | {_fmt(1.0 / b)} |",
+    ]
+    if not series_path(outdir).is_file():
+        return figures, lines
+    series = read_series(series_path(outdir))
+    columns = [(c, label) for c, label in INTERFACE_SCENES[scene] if c in series]
+    times = np.asarray(series["time"])
+    rows = sorted({int(i) for i in np.linspace(0, len(times) - 1, min(TABLE_ROWS, len(times)))})
+    lines += [
+        "",
+        f"{scene} measurements over time (series.csv has every output):",
+        "",
+        "| t | " + " | ".join(label for _, label in columns) + " |",
+        "|---" * (len(columns) + 1) + "|",
+    ]
+    for i in rows:
+        values = " | ".join(_fmt(series[c][i]) for c, _ in columns)
+        lines.append(f"| {_fmt(times[i], 6)} | {values} |")
     return figures, lines
 
 
