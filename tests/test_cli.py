@@ -323,6 +323,7 @@ def test_a_batched_sweep_prints_one_estimate_for_all_members(tmp_path, capsys):
     assert [p.name for p in list_snapshots(out / "seed_1")][-1] == "snapshot_0002.hdf5"
 
 
+@pytest.mark.slow  # a float32 engine compiled for one run: ~41 s on 2 loaded cores
 def test_float32_run_lands_on_the_output_times(tmp_path):
     out = tmp_path / "f32"
     assert main(["run", "spinodal", *sets(dtype="float32"), "--out", str(out), "--quiet"]) == 0

@@ -85,6 +85,7 @@ def test_drho_dh_matches_finite_difference():
     np.testing.assert_allclose(f, 1 / (1 + s.h * drho / (2 * rho)), rtol=1e-14)
 
 
+@pytest.mark.slow  # a 3D set-up: ~44 s on 2 loaded cores (the 2D density tests stay)
 def test_bias_correction_3d():
     # docs/equations.md §2: eps(250) = 3.158e-3; correction = eps m W(0, h); at N_ngb = 250 it is
     # 2.6e-4 rho

@@ -65,6 +65,7 @@ def test_max_grows_stops_both_paths_with_the_same_error():
     assert grown.spec.k_max > 8 and np.allclose(np.asarray(out.state.time), 0.01, atol=1e-15)
 
 
+@pytest.mark.slow  # two engines set up and grown: ~44 s on 2 loaded cores
 def test_memory_guard_refuses_the_regrowth_on_both_paths():
     """The regrown lists are a fresh jax-md allocation: with a 1 kB limit the guard refuses
     it in one line on both paths (the start was allocated before the limit applied)."""

@@ -19,6 +19,7 @@ def _system(thermostat, **changes):
     return cfg, *setup_system(cfg, 16, T=T0, vel_amp=0.5, jitter=0.3)
 
 
+@pytest.mark.slow  # two runs, with and without the thermostat: ~59 s on 2 loaded cores
 def test_thermostat_removes_the_heating_that_energy_conservation_predicts():
     """Without the thermostat the viscous dissipation of the random flow heats the fluid: with
     u = k T - a rho and E_kin + sum m u conserved, k M dT_bar = -dE_kin + a d(sum m rho).
