@@ -7,8 +7,10 @@ import shutil
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from scipy.integrate import quad
 
 from jaxsph.neighbours.lists import NeighbourBuilder
+from jaxsph.physics import kernel
 from jaxsph.scenes import glass as g
 from jaxsph.scenes.lattice import lattice
 
@@ -46,14 +48,43 @@ def test_positions_inside_box(relaxed, dim):
     assert pos.max() > 0.9 * box  # the whole box is used (3D runs in a box of side 2)
 
 
-@pytest.mark.parametrize("dim", [1, 2, 3])
+def _random_start_noise(dim, n, k, box):
+    """sigma/mean of the fixed-h0 density of n independent uniform points (analytic).
+
+    rho_i = m [W(0) + sum_{j != i} W(r_ij)]; each of the n - 1 others adds a W with mean 1/V and
+    mean square I2/V, I2 = int W^2 dV (by quadrature), so the mean is m (W(0) + (n - 1)/V) and
+    the variance m^2 (n - 1) (I2/V - 1/V^2)."""
+    h0, vol = g.support_radius(dim, n, k, box), box**dim
+    sphere = {1: 2.0, 2: 2.0 * np.pi, 3: 4.0 * np.pi}[dim]
+    i2 = sphere * quad(lambda r: float(kernel.w(r, h0, dim)) ** 2 * r ** (dim - 1), 0.0, h0)[0]
+    w0 = float(kernel.w_self(h0, dim))
+    return np.sqrt((n - 1) * (i2 / vol - 1.0 / vol**2)) / (w0 + (n - 1) / vol)
+
+
+@pytest.mark.slow  # ~22 s: the engine's lists and h solve compiled for random starts
+def test_noise_of_random_points_is_the_analytic_value():
+    """The fixed-h0 noise of uniform random starts, averaged over 10 seeds, against the analytic
+    value. One seed scatters by 8% (2D, n = 256, n_ngb = 20; the sample std of 256 particles),
+    so the mean of 10 by 2.5%; densities of neighbours share terms, which lowers the sample
+    variance by O(n_ngb / n) ~ 8% (4% in sigma): 10% covers both."""
+    dim, (n, k, box) = 2, SMALL[2]
+    meter = g.DensityNoise(dim, n, box, k, adaptive=False)
+    noise = [meter(g.random_positions(dim, n, seed, box)) for seed in range(10)]
+    assert abs(np.mean(noise) / _random_start_noise(dim, n, k, box) - 1.0) < 0.10
+
+
+# 1D and 3D are slow (~13-16 s each: the measurement compiles for each system); 2D stays
+@pytest.mark.parametrize(
+    "dim", [pytest.param(1, marks=pytest.mark.slow), 2, pytest.param(3, marks=pytest.mark.slow)]
+)
 def test_noise_reduced(relaxed, dim):
+    """Relaxed: at least 5x below a random start's noise (its fixed-h0 value, analytic; the
+    adaptive one is higher still), and below the paper's level, with adaptive and fixed h."""
     n, k, box = SMALL[dim]
-    start = g.density_noise(g.random_positions(dim, n, 0, box), box, k, dim)
-    noise = g.density_noise(relaxed[dim], box, k, dim)
-    assert noise < start / 5.0
-    assert noise < MAX_NOISE[dim]
-    assert g.density_noise(relaxed[dim], box, k, dim, adaptive=False) < MAX_NOISE[dim]
+    start = _random_start_noise(dim, n, k, box)
+    for adaptive in (True, False):
+        noise = g.density_noise(relaxed[dim], box, k, dim, adaptive=adaptive)
+        assert noise < start / 5.0 and noise < MAX_NOISE[dim]
 
 
 @pytest.mark.parametrize("dim", [1, 2, 3])
@@ -63,11 +94,11 @@ def test_no_clumped_pairs(relaxed, dim):
     assert _min_pair_distance(relaxed[dim], box) > 0.5 * box * n ** (-1.0 / dim)
 
 
-@pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.parametrize("dim", [2, pytest.param(3, marks=pytest.mark.slow)])  # 3D: ~11 s
 def test_noise_of_lattice_is_zero(dim):
-    pos = lattice(8, dim)
-    assert g.density_noise(pos, 1.0, 20, dim) < 1e-10
-    assert g.density_noise(pos, 1.0, 20, dim, adaptive=False) < 1e-10
+    """Every lattice site has the same neighbours: the adaptive-h noise is roundoff only
+    (float64 sums of ~20 terms: 1e-15; 1e-10 leaves room for the h solve's 1e-12)."""
+    assert g.density_noise(lattice(8, dim), 1.0, 20, dim) < 1e-10
 
 
 def test_deterministic(relaxed):

@@ -8,6 +8,7 @@ measured neighbour counts (:func:`~jaxsph.neighbours.lists.plan_blocks`).
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import warnings
 
@@ -130,7 +131,7 @@ def _fit_one_level(cfg: Config, pos, h, spec: NeighbourSpec, radius):
             )
             spec = spec.grown(short_k_max=short_k, short_blocks=short_blocks)
         guard_search(cfg, pos, spec)
-        nbrs = NeighbourBuilder(spec, n, cfg.dim).allocate(pos, h)
+        nbrs = builder(spec, n, cfg.dim).allocate(pos, h)
         if not bool(nbrs.overflow):
             return spec, nbrs
         spec = spec.grown(grid=grown_grid(spec.grid, nbrs.search))
@@ -156,41 +157,9 @@ def local_h(pos, mass, box: float, n_ngb: float, dim: int) -> np.ndarray:
 def initial_density(cfg: Config, pos, mass, params: Params):
     """Converged h, rho, f for particles at ``pos``; returns (spec, nbrs, DensityResult).
 
-    The solve starts from :func:`local_h`; one list reaching 1.3 times that serves it (1.5
-    times farther for the particles whose h hit its cap); the list is then rebuilt at the
-    converged h.
+    The h solve is :func:`solve_density`'s; the list is then rebuilt at the converged h.
     """
-    dim = pos.shape[1]
-    h0 = jnp.asarray(local_h(np.asarray(pos), np.asarray(mass), cfg.box, cfg.n_ngb, dim))
-    h0 = h0.astype(pos.dtype)
-    tol = h_tolerance(cfg, pos.dtype)
-    solve = jax.jit(
-        lambda p, m, hh, pairs, cap: solve_h(
-            p,
-            m,
-            hh,
-            pairs,
-            cfg.box,
-            params.n_ngb,
-            cfg,
-            cap,
-            cfg.h_init_iters,
-            cfg.h_extra_iters,
-        )
-    )
-    reach = 1.3 * h0
-    # the first lists serve only this solve: one level (no standing list, the least memory)
-    spec = one_level(initial_spec(reach, cfg.box, cfg))
-    for _ in range(10):
-        spec, nbrs = fit_neighbours(cfg, pos, reach, spec)
-        cap = nbrs.h_ref * (1.0 + spec.margin)
-        dens = solve(pos, mass, h0, nbrs.hydro, cap)
-        if not bool(jnp.any(dens.h >= cap)) and float(jnp.max(dens.residual)) <= tol:
-            break
-        # the vapour's h outgrew the list: reach 1.5 times farther where h hit its cap (the
-        # grid's cells are kept, its buffers grow if they must: fewer compilations)
-        reach = jnp.where(dens.h >= cap, 1.5 * reach, reach)
-        spec = one_level(initial_spec(reach, cfg.box, cfg)).grown(grid=spec.grid)
+    _, _, dens = solve_density(cfg, pos, mass, params.n_ngb)
     spec = initial_spec(dens.h, cfg.box, cfg)  # skins: fractions of the converged mean h
     try:
         spec, nbrs = fit_neighbours(cfg, pos, dens.h, spec)
@@ -207,6 +176,54 @@ def initial_density(cfg: Config, pos, mass, params: Params):
             stacklevel=2,
         )
     return spec, nbrs, dens
+
+
+def solve_density(cfg: Config, pos, mass, n_ngb, spec: NeighbourSpec | None = None, grid=None):
+    """The h solve of paper Eq. 5 from scratch at ``pos``: (spec, nbrs, DensityResult).
+
+    The solve (:func:`~jaxsph.physics.density.solve_h`, ``cfg.h_init_iters`` Newton steps,
+    then ``cfg.h_extra_iters`` more where unconverged) starts from :func:`local_h`; one
+    one-level list reaching 1.3 times that serves it (1.5 times farther for the particles
+    whose h hit its cap), sized by :func:`fit_neighbours` (memory guarded).
+
+    ``spec``: the spec an earlier call returned, for a caller that solves at many nearby
+    positions (the glass builder's density noise): its list is allocated first, and only
+    re-planned if it overflows, so the list and the solve compile once per shape. ``grid``:
+    a cell grid to start from instead of measuring one (:func:`with_grid`), e.g. that of a list
+    of about the same radius at about the same positions (its buffers grow if they must).
+    """
+    dim = pos.shape[1]
+    h0 = jnp.asarray(local_h(np.asarray(pos), np.asarray(mass), cfg.box, cfg.n_ngb, dim))
+    h0 = h0.astype(pos.dtype)
+    tol = h_tolerance(cfg, pos.dtype)
+    reach = 1.3 * h0
+    reuse = spec is not None
+    # the lists serve only this solve: one level (no standing list, the least memory)
+    if spec is None:
+        spec = one_level(initial_spec(reach, cfg.box, cfg)).grown(grid=grid)
+    for _ in range(10):
+        nbrs = builder(spec, pos.shape[0], dim).allocate(pos, reach) if reuse else None
+        if nbrs is None or bool(nbrs.overflow):
+            spec, nbrs = fit_neighbours(cfg, pos, reach, spec)
+        cap = nbrs.h_ref * (1.0 + spec.margin)
+        dens = solve_h(
+            pos, mass, h0, nbrs.hydro, cfg.box, n_ngb, cfg, cap, cfg.h_init_iters, cfg.h_extra_iters
+        )
+        if not bool(jnp.any(dens.h >= cap)) and float(jnp.max(dens.residual)) <= tol:
+            break
+        # the vapour's h outgrew the list: reach 1.5 times farther where h hit its cap (the
+        # grid's cells are kept, its buffers grow if they must: fewer compilations)
+        reach = jnp.where(dens.h >= cap, 1.5 * reach, reach)
+        spec = one_level(initial_spec(reach, cfg.box, cfg)).grown(grid=spec.grid)
+        reuse = False
+    return spec, nbrs, dens
+
+
+@functools.lru_cache(maxsize=16)
+def builder(spec: NeighbourSpec, n: int, dim: int) -> NeighbourBuilder:
+    """The builder of ``spec``'s lists for n particles, one per shape: its jitted allocation
+    compiles once however often it is called."""
+    return NeighbourBuilder(spec, n, dim)
 
 
 def one_level(spec: NeighbourSpec) -> NeighbourSpec:

@@ -26,7 +26,8 @@ against sigma_rho/rho ~ 1.1e-3, docs/equations.md §10), and spinodal growth sta
 ``noise_target`` stops the relaxation instead at the first step whose adaptive-h SPH noise
 (:func:`density_noise`, what the simulation sees) is at or below the target: the chunk in which
 the in-jit fixed-h0 noise first comes within 10% of it is replayed one step at a time (the
-fixed-h0 noise is 1-8% below the adaptive one there), each step then measured on the host. A
+fixed-h0 noise is 1-8% below the adaptive one there), each step then measured by the engine's
+own h solve (:class:`DensityNoise`). A
 damped step can lower the noise by up to ~15% early in the anneal, so the last step is cut
 short: the positions are moved the fraction of it (found by bisection) that reaches the target.
 It is a relaxation stopped early, not added white noise: the density field keeps the glass's
@@ -49,17 +50,17 @@ import jax.numpy as jnp
 import numpy as np
 from jax import lax
 from jax_md import space
-from scipy.spatial import cKDTree
 
 from jaxsph.config import Config
-from jaxsph.engine.sizing import fit_neighbours, grown_spec
+from jaxsph.engine.sizing import fit_neighbours, grown_spec, solve_density
 from jaxsph.io.atomic import atomic_path
 from jaxsph.neighbours.lists import NeighbourBuilder, NeighbourSpec
 from jaxsph.neighbours.pairs import map_blocks, pair_separations, row_values
 from jaxsph.physics import kernel
+from jaxsph.physics.density import density_sums
 
 #: Changes whenever the relaxation changes its output; part of the cache key.
-ALGORITHM_VERSION = "glass-v2"
+ALGORITHM_VERSION = "glass-v3"
 
 
 #: With a noise target, the step-by-step replay starts once the in-jit fixed-h0 noise is within
@@ -94,21 +95,21 @@ def random_positions(dim: int, n: int, seed: int, box: float = 1.0) -> np.ndarra
     return _wrap(np.random.default_rng(seed).uniform(0.0, box, size=(n, dim)), box)
 
 
-def _density_pass(pos, nbrs, box, mass, h0, dim):
-    """Summation density at the fixed h0, with the self term, swept over pieces of rows
-    (:func:`~jaxsph.neighbours.pairs.map_blocks`: no per-pair array of the whole list)."""
+def _density_pass(pos, pairs, box, mass, h0, dim):
+    """Summation density at the fixed h0 (paper Eq. 5 with the self term, no bias correction):
+    the engine's :func:`~jaxsph.physics.density.density_sums` over ``pairs``."""
+    n = pos.shape[0]
+    h = jnp.full(n, h0, pos.dtype)
+    m = jnp.full(n, mass, pos.dtype)
+    return density_sums(h, pos, m, 0.0, pairs, box, _density_config(dim))[0]
 
-    def block(b):
-        r = jnp.sqrt(pair_separations(pos, b.idx, box, b.rows)[1])
-        wij = jnp.where(b.mask, kernel.w(r, h0, dim), 0.0)
-        return mass * (jnp.sum(wij, axis=1) + kernel.w_self(h0, dim))
 
-    return map_blocks(block, nbrs.pairs)
+_fixed_h_density = jax.jit(_density_pass, static_argnums=(2, 3, 4, 5))
 
 
 def _acceleration(pos, nbrs, box, mass, h0, dim, p0):
     """Relaxation acceleration a_i (module docstring) and the fixed-h0 density rho_i."""
-    rho = _density_pass(pos, nbrs, box, mass, h0, dim)
+    rho = _density_pass(pos, nbrs.pairs, box, mass, h0, dim)
     a = p0 / rho**2 + (rho - jnp.mean(rho))
 
     def block(b):
@@ -124,6 +125,22 @@ def _acceleration(pos, nbrs, box, mass, h0, dim, p0):
 def _neighbour_config(dim: int, memory_limit_gb: float | None) -> Config:
     """The list settings of the relaxation: one padded block (the density is uniform)."""
     return Config(dim=dim, neighbour_blocks=1, memory_limit_gb=memory_limit_gb)
+
+
+def _density_config(dim: int, box: float = 1.0, n_ngb: float = 250.0, memory_limit_gb=None):
+    """The engine settings of the glass's densities: equal masses and no Dehnen-Aly
+    correction (it only rescales the density at fixed h), h solved to 1e-12 (a noise near 1e-3
+    is then exact to ~1e-9 relative); Newton from a nearly uniform h converges in a few steps."""
+    return Config(
+        dim=dim,
+        box=float(box),
+        n_ngb=float(n_ngb),
+        bias_correction=False,
+        h_tol=1e-12,
+        h_init_iters=8,
+        h_extra_iters=40,
+        memory_limit_gb=memory_limit_gb,
+    )
 
 
 def glass_neighbours(dyn, pos, memory_limit_gb=None) -> tuple[NeighbourSpec, object]:
@@ -179,7 +196,7 @@ def _compiled(dyn: Dynamics, spec: NeighbourSpec):
     def chunk_fn(state, nbrs, p0):
         (state, nbrs), _ = lax.scan(step, (state, nbrs), p0)
         nbrs = builder.update(nbrs, state.pos, jnp.full(dyn.n, h0, state.pos.dtype))
-        rho = _density_pass(state.pos, nbrs, box, mass, h0, dim)
+        rho = _density_pass(state.pos, nbrs.pairs, box, mass, h0, dim)
         return state, nbrs, jnp.std(rho) / jnp.mean(rho)
 
     return chunk_fn
@@ -247,13 +264,12 @@ def relax_glass(
     dyn = Dynamics(dim, n, float(box), h0, dt, damping, skin, max_dx, chunk)
     with jax.enable_x64(True):
         pos = jnp.asarray(random_positions(dim, n, seed, box))
-        measure = None
-        if noise_target is not None:
-
-            def measure(p):
-                return density_noise(np.asarray(p), box, n_ngb, dim)
-
         spec, nbrs = glass_neighbours(dyn, pos, memory_limit_gb)
+        measure = None
+        if noise_target is not None:  # lists of about the relaxation's radius: start from its grid
+            measure = DensityNoise(
+                dim, n, box, n_ngb, memory_limit_gb=memory_limit_gb, grid=spec.grid
+            )
         args = (steps, p_min, p_half, tol, patience, log, noise_target, measure)
         return relax_with(dyn, spec, nbrs, pos, *args, memory_limit_gb=memory_limit_gb)
 
@@ -336,77 +352,50 @@ def _partial_step(before, after, box, target, measure, iters=PARTIAL_ITERS) -> n
     return _wrap(before + hi * delta, box)
 
 
-def _pair_list(pos, box, cutoff):
-    """Unordered periodic pairs i < j closer than ``cutoff`` (scipy cKDTree) and their distances."""
-    ij = cKDTree(pos, boxsize=box).query_pairs(cutoff, output_type="ndarray")
-    d = pos[ij[:, 0]] - pos[ij[:, 1]]
-    d -= box * np.round(d / box)
-    return ij[:, 0], ij[:, 1], np.sqrt(np.sum(d * d, axis=1))
+class DensityNoise:
+    """Relative density noise sigma_rho / mean(rho) of the SPH summation density of n equal
+    masses in the periodic box [0, box)^dim: ``DensityNoise(dim, n, box, n_ngb)(pos)``.
 
+    With ``adaptive`` (default, as in the simulation) every h_i solves the fixed-kernel-mass
+    condition V_d h_i^dim rho_i = n_ngb m (docs/equations.md §3) by the engine's own solve and
+    lists (:func:`jaxsph.engine.sizing.solve_density`, memory guarded); otherwise all h = h0.
+    No Dehnen-Aly correction (it only rescales the density at fixed h).
 
-def _gather_sum(fn, i, j, r, h, dim):
-    """sum over neighbours k of fn(r_ik, h_i, dim), for every particle i (both pair orders)."""
-    n = h.shape[0]
-    return np.bincount(i, np.asarray(fn(r, h[i], dim)), minlength=n) + np.bincount(
-        j, np.asarray(fn(r, h[j], dim)), minlength=n
-    )
+    The object keeps the list shape it last used, so that measuring many nearby states (the
+    glass builder's stop at a noise target) compiles the list and the solve once; ``grid``: a
+    cell grid for its first list (the relaxation's), instead of measuring one.
+    """
 
+    def __init__(self, dim, n, box, n_ngb, adaptive=True, memory_limit_gb=None, grid=None):
+        self.dim, self.n, self.box, self.n_ngb = int(dim), int(n), float(box), float(n_ngb)
+        self.adaptive = adaptive
+        self.cfg = _density_config(dim, box, n_ngb, memory_limit_gb)
+        self.spec = None
+        self.grid = grid  # the first list's cell grid (None: measured at the first call)
 
-def _pair_density(i, j, r, mass, h, dim):
-    """Summation density with per-particle h, self term included."""
-    return mass * (_gather_sum(kernel.w, i, j, r, h, dim) + np.asarray(kernel.w_self(h, dim)))
-
-
-def _solve_h(i, j, r, mass, dim, n_ngb, h, iters=50, rtol=1e-12):
-    """Per-particle h with volume_factor h^dim rho(h) = n_ngb m, by damped Newton from ``h``."""
-    target = n_ngb * mass / kernel.volume_factor(dim)
-    for _ in range(iters):
-        rho = _pair_density(i, j, r, mass, h, dim)
-        drho = mass * (
-            _gather_sum(kernel.dw_dh, i, j, r, h, dim) - dim * kernel.SIGMA[dim] / h ** (dim + 1)
-        )
-        f = h**dim * rho - target
-        if np.max(np.abs(f)) < rtol * target:
-            break
-        df = dim * h ** (dim - 1) * rho + h**dim * drho  # >= 0; 0 without neighbours in h
-        step = np.where(df > 0.0, f / np.where(df > 0.0, df, 1.0), -np.inf)
-        h = np.clip(h - step, 0.8 * h, 1.25 * h)
-    return h
-
-
-def _sph_density(pos, box, n_ngb, dim, adaptive, reach):
-    """SPH density [n] at h = h0 or adaptive h; ``None`` if some h_i reaches ``reach`` h0."""
-    n = pos.shape[0]
-    h0 = support_radius(dim, n, n_ngb, box)
-    cutoff = min(reach * h0, 0.5 * box) if adaptive else h0
-    i, j, r = _pair_list(pos, box, cutoff)
-    mass = box**dim / n
-    h = np.full(n, h0)
-    if adaptive:
-        h = _solve_h(i, j, r, mass, dim, n_ngb, h)
-        if cutoff < 0.5 * box and np.max(h) >= cutoff:
-            return None
-    return _pair_density(i, j, r, mass, h, dim)
+    def __call__(self, pos) -> float:
+        pos = _wrap(np.asarray(pos, dtype=np.float64), self.box)
+        mass = self.box**self.dim / self.n
+        with jax.enable_x64(True):
+            x = jnp.asarray(pos)
+            if self.adaptive:
+                m = jnp.full(self.n, mass)
+                self.spec, _, dens = solve_density(self.cfg, x, m, self.n_ngb, self.spec, self.grid)
+                rho = dens.rho
+            else:
+                h0 = support_radius(self.dim, self.n, self.n_ngb, self.box)
+                dyn = Dynamics(self.dim, self.n, self.box, h0)
+                _, nbrs = glass_neighbours(dyn, x, self.cfg.memory_limit_gb)
+                rho = _fixed_h_density(x, nbrs.pairs, self.box, mass, h0, self.dim)
+            return float(jnp.std(rho) / jnp.mean(rho))
 
 
 def density_noise(
     pos: np.ndarray, box: float, n_ngb: float, dim: int, adaptive: bool = True
 ) -> float:
-    """Relative density noise sigma_rho / mean(rho) of the SPH summation density.
-
-    With ``adaptive`` (default, as in the simulation) every h_i solves the fixed-kernel-mass
-    condition volume_factor h_i^dim rho_i = n_ngb m (docs/equations.md §3); otherwise all
-    h = h0. Equal masses, no Dehnen-Aly correction (it only rescales the density at fixed
-    h). Pairs come from scipy's periodic cKDTree: this is a host-side diagnostic, not part of
-    the jitted relaxation.
-    """
-    pos = _wrap(np.asarray(pos, dtype=np.float64), box)
-    with jax.enable_x64(True):
-        for reach in (1.5, 2.5, 4.0, np.inf):
-            rho = _sph_density(pos, box, n_ngb, dim, adaptive, reach)
-            if rho is not None:
-                return float(np.std(rho) / np.mean(rho))
-    raise AssertionError("unreachable: the last reach covers half the box")
+    """Relative density noise sigma_rho / mean(rho) at ``pos`` (:class:`DensityNoise`, once)."""
+    pos = np.asarray(pos)
+    return DensityNoise(dim, pos.shape[0], box, n_ngb, adaptive)(pos)
 
 
 # --- on-disk cache -----------------------------------------------------------------------------
