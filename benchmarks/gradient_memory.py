@@ -140,7 +140,7 @@ def horizon(horizons: list[int], piece: int, n_side: int) -> list[dict]:
     import jaxsph
     from jaxsph.config import Config
     from jaxsph.core.state import kinetic_energy
-    from jaxsph.engine.differentiable import rollout
+    from jaxsph.engine.differentiable import trajectory
     from jaxsph.scenes.lattice import lattice
 
     pos = lattice(n_side, 2, jitter=0.15, seed=5)
@@ -158,7 +158,7 @@ def horizon(horizons: list[int], piece: int, n_side: int) -> list[dict]:
         return jnp.var(s.rho)
 
     def piece_fn(c, p):
-        return rollout(sim, c, p, piece, levels=1, integrand=var_rho)
+        return trajectory(sim, c, p, piece, levels=1, integrand=var_rho)[:2]
 
     fwd = jax.jit(piece_fn)
 

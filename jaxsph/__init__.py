@@ -11,7 +11,8 @@ two CPU cores)::
     out = jaxsph.rollout(sim, carry, sim.cfg.params(), 20)          # pure, differentiable run
     jaxsph.check(out)                                               # raise if it failed
     s = jaxsph.build_scene("spinodal", n=400)                       # config, positions, masses
-    ens, c = jaxsph.setup_ensemble(s.config, s.pos, s.mass, T=[0.7, 0.8])  # a vmapped batch
+    p = jaxsph.ensemble_params(s.config, 2, T0=[0.7, 0.8])        # one value per member
+    ens, c = jaxsph.setup_ensemble(s.config, s.pos, s.mass, params=p)  # a vmapped batch
     params = jaxsph.scene_parameters("spinodal", n=400, t_end=0.05, out_every=0.05)
     jaxsph.run_scene("spinodal", params, "runs/sd")                 # a run directory
     snap = jaxsph.read_snapshot("runs/sd/snapshot_0001.hdf5")
@@ -40,6 +41,8 @@ _NAMES = {
     "check": "jaxsph.engine.differentiable",
     "healthy": "jaxsph.engine.differentiable",
     "rollout": "jaxsph.engine.differentiable",
+    "trajectory": "jaxsph.engine.differentiable",
+    "Trajectory": "jaxsph.engine.differentiable",
     "Ensemble": "jaxsph.engine.ensemble",
     "advance_ensemble": "jaxsph.engine.ensemble",
     "ensemble_params": "jaxsph.engine.ensemble",
@@ -83,6 +86,7 @@ __all__ = [
     "SimulationError",
     "State",
     "Status",
+    "Trajectory",
     "advance",
     "advance_ensemble",
     "analysis",
@@ -115,4 +119,5 @@ __all__ = [
     "setup_ensemble",
     "setup_scene",
     "studies",
+    "trajectory",
 ]

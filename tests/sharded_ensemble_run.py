@@ -64,7 +64,7 @@ def dynamic_run(size: int, devices):
     pos, mass, T0 = starts(size)
     ens, carry = jaxsph.setup_ensemble(DYNAMIC, pos, mass, T=T0, devices=devices)
     params = jaxsph.ensemble_params(DYNAMIC, size, T0=T0, alpha=[1.0 + 0.1 * b for b in T0])
-    return jaxsph.advance_ensemble(ens, carry, params, T_END)
+    return jaxsph.advance_ensemble(ens, carry, T_END, params=params)
 
 
 def overflow_run(size: int, devices):
@@ -75,7 +75,7 @@ def overflow_run(size: int, devices):
     ens, carry = jaxsph.setup_ensemble(STATIC, pos, mass, u=u, devices=devices)
     narrow = jaxsph.Ensemble(STATIC, ens.spec.grown(k_max=8, blocks=()), ens.n, size, devices)
     carry = carry._replace(nbrs=narrow.fresh_neighbours(carry))
-    grown, out = jaxsph.advance_ensemble(narrow, carry, jaxsph.ensemble_params(STATIC, size), 0.1)
+    grown, out = jaxsph.advance_ensemble(narrow, carry, 0.1)
     assert grown.spec.k_max > 8  # the redo happened
     return grown, out
 

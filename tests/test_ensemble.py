@@ -20,9 +20,9 @@ def _pos(seed):
     return lattice(12, 2, jitter=0.25, seed=seed)
 
 
-def _single(cfg, pos, T):
-    sim, carry = jaxsph.setup(cfg, pos, 0.5 / len(pos), T=T)
-    return jaxsph.advance(sim, carry, T_END)[1]
+def _single(cfg, pos, T, params=None):
+    sim, carry = jaxsph.setup(cfg, pos, 0.5 / len(pos), T=T, params=params)
+    return jaxsph.advance(sim, carry, T_END, params=params)[1]
 
 
 def _close(member, single):
@@ -36,17 +36,25 @@ def _close(member, single):
 
 
 def test_batch_over_alpha_and_T0_equals_its_members():
+    """T0 given once: each member starts at its own T0 and is thermostatted to it. Each
+    single run takes the member's values as ``params=`` on the one configuration, so the
+    single and batched paths take their parameters the same way."""
     alphas, T0s = [0.5, 1.0, 2.0], [0.7, 0.8, 0.95]
     pos = _pos(3)
-    ens, carry = ensemble.setup_ensemble(CFG, pos, 0.5 / len(pos), T=T0s)
     params = ensemble.ensemble_params(CFG, 3, alpha=alphas, T0=T0s)
-    ens, out = ensemble.advance_ensemble(ens, carry, params, T_END)
+    ens, carry = ensemble.setup_ensemble(CFG, pos, 0.5 / len(pos), params=params)
+    ens, out = ensemble.advance_ensemble(ens, carry, T_END)
     for b in range(3):
-        single = _single(CFG.replace(alpha=alphas[b], T0=T0s[b]), pos, T0s[b])
+        single = _single(CFG, pos, T0s[b], ensemble.member(params, b))
         _close(ensemble.member(out, b), single)
         # a member rebuilds its list exactly when it alone would (no select-forced rebuilds)
         assert int(out.nbrs.n_rebuilds[b]) == int(single.nbrs.n_rebuilds)
+        # and started at its own T0: u = k_B T0 - a rho with its SPH density (paper Eq. 12)
+        s0 = ensemble.member(carry, b).state
+        np.testing.assert_allclose(s0.u, T0s[b] - 2.0 * s0.rho, rtol=0, atol=1e-12)
     assert int(out.status.code.max()) == 0
+    with pytest.raises(TypeError, match="params="):
+        ensemble.advance_ensemble(ens, carry, params)  # parameters where the time goes
 
 
 @pytest.mark.slow  # 40 s; the single-run redo is tests/test_overflow.py
@@ -62,7 +70,7 @@ def test_batch_over_initial_states_survives_an_overflow():
     small = ensemble.Ensemble(cfg, ens.spec.grown(k_max=8, blocks=()), ens.n, 2)
     carry = carry._replace(nbrs=small.fresh_neighbours(carry))
     assert bool(np.any(np.asarray(jaxsph.engine.step.neighbour_trouble(carry.nbrs))))
-    grown, out = ensemble.advance_ensemble(small, carry, ensemble.ensemble_params(cfg, 2), 0.1)
+    grown, out = ensemble.advance_ensemble(small, carry, 0.1)
     assert grown.spec.k_max > 8
     for b in range(2):
         sim, single = jaxsph.setup(cfg, pos[b], mass, u=u[b])

@@ -13,7 +13,7 @@ import jaxsph
 from jaxsph.config import Config, ConfigError
 from jaxsph.core.state import kinetic_energy
 from jaxsph.engine import errors
-from jaxsph.engine.differentiable import check, healthy, rollout, trouble
+from jaxsph.engine.differentiable import check, healthy, rollout, trajectory, trouble
 
 from ._systems import jittered, setup_system
 
@@ -88,9 +88,9 @@ def _make_obs(levels):
 
     def obs(th):
         p = _params(p0, th)
-        out, integral = rollout(
+        out, integral = trajectory(
             sim, carry, p, N_STEPS, levels=levels, integrand=lambda s, _: jnp.var(s.rho)
-        )
+        )[:2]
         return _observables(out, integral, p), (healthy(out), out.state.dt)
 
     return obs
@@ -235,3 +235,56 @@ def test_failure_and_neighbour_trouble_are_reported():
     assert check(good, N_STEPS, start=carry) is good
     with pytest.raises(errors.SimulationError, match=f"took {N_STEPS} of {N_STEPS + 1}"):
         check(good, N_STEPS + 1, start=carry)
+
+
+def test_trajectory_samples_what_a_scan_of_rollouts_gives_and_differentiates():
+    """``observe``/``save_every`` give bitwise what a hand-written ``lax.scan`` of rollouts
+    gives; the integral is the sum of the per-step samples times Δt (its definition); the
+    result is a Trajectory whatever is asked; a sample's κ-derivative matches central
+    differences (static conduction box: a smooth function of κ; 1e-6 leaves room for the
+    O(eps^2) truncation and the roundoff of a difference of two runs)."""
+    cfg = Config(dim=2, n_ngb=20, fixed_particles=True, kappa=0.05, dt_max=1e-3, fixed_dt=True)
+    pos = jittered(10, 2, seed=3)
+    T = 0.9 + 0.2 * np.sin(2 * np.pi * pos[:, 0])
+    sim, carry = jaxsph.setup(cfg, pos, RHO0 / len(pos), T=T)
+    p0 = cfg.params()
+
+    def var_T(s, _):
+        return jnp.var(s.T)
+
+    def by_hand(p):
+        def segment(c, _):
+            c = rollout(sim, c, p, 4)
+            return c, (c.state.time, var_T(c.state, p))
+
+        return jax.lax.scan(segment, carry, None, length=3)
+
+    def traj(p, every=4):
+        return trajectory(sim, carry, p, 14, observe=var_T, save_every=every, integrand=var_T)
+
+    c_hand, (ts, ys) = jax.jit(by_hand)(p0)
+    run = jax.jit(traj)(p0)
+    assert isinstance(run, jaxsph.Trajectory) and check(run) is run
+    np.testing.assert_array_equal(np.asarray(run.ts), np.asarray(ts))
+    np.testing.assert_array_equal(np.asarray(run.ys), np.asarray(ys))
+    assert run.ok.shape == (3,) and bool(jnp.all(run.ok))
+    assert int(c_hand.state.step) == 12 and int(run.carry.state.step) == 14  # 3 x 4 + 2
+    every_step = jax.jit(lambda p: traj(p, every=1))(p0)
+    np.testing.assert_allclose(
+        float(run.integral), float(jnp.sum(every_step.ys)) * 1e-3, rtol=1e-12
+    )
+    assert float(run.ys[-1]) < float(run.ys[0])  # conduction smooths the temperature wave
+
+    def last(k):
+        return traj(p0._replace(kappa=k)).ys[-1]
+
+    grad = float(jax.jit(jax.grad(last))(p0.kappa))
+    eps = 1e-4 * float(p0.kappa)
+    up, down = (float(jax.jit(last)(p0.kappa + s * eps)) for s in (1, -1))
+    assert abs(grad - (up - down) / (2 * eps)) <= 1e-6 * abs(grad)
+    assert grad < 0
+
+    with pytest.raises(TypeError, match="trajectory"):
+        rollout(sim, carry, p0, 3, integrand=var_T)
+    with pytest.raises(ValueError, match="save_every"):
+        trajectory(sim, carry, p0, 3, observe=var_T, save_every=0)

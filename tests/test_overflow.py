@@ -57,11 +57,11 @@ def test_max_grows_stops_both_paths_with_the_same_error():
     with pytest.raises(jaxsph.NeighbourListError, match="after 0 enlargements") as one:
         jaxsph.advance(sim, single, 0.01, max_grows=0)
     with pytest.raises(jaxsph.NeighbourListError, match="ensemble member 0: .* after 0") as many:
-        jaxsph.advance_ensemble(ens, carry, params, 0.01, max_grows=0)
+        jaxsph.advance_ensemble(ens, carry, 0.01, params=params, max_grows=0)
     assert (one.value.step, many.value.step, many.value.member) == (0, 0, 0)
     grown, out = jaxsph.advance(sim, single, 0.01, max_grows=1)
     assert grown.spec.k_max > 8 and float(out.state.time) == pytest.approx(0.01, abs=1e-15)
-    grown, out = jaxsph.advance_ensemble(ens, carry, params, 0.01, max_grows=1)
+    grown, out = jaxsph.advance_ensemble(ens, carry, 0.01, params=params, max_grows=1)
     assert grown.spec.k_max > 8 and np.allclose(np.asarray(out.state.time), 0.01, atol=1e-15)
 
 
@@ -76,7 +76,7 @@ def test_memory_guard_refuses_the_regrowth_on_both_paths():
     with pytest.raises(jaxsph.ConfigError, match="N = 144 needs about .*neighbour search"):
         jaxsph.advance(sim, single, 0.01)
     with pytest.raises(jaxsph.ConfigError, match="N = 144 needs about .*neighbour search"):
-        jaxsph.advance_ensemble(ens, carry, jaxsph.ensemble_params(tight, 2), 0.01)
+        jaxsph.advance_ensemble(ens, carry, 0.01, params=jaxsph.ensemble_params(tight, 2))
 
 
 def test_a_failing_member_stops_both_paths_naming_it():
@@ -94,10 +94,10 @@ def test_a_failing_member_stops_both_paths_naming_it():
     ens, carry = jaxsph.setup_ensemble(cfg, pos, mass, size=2, u=u)
     params = jaxsph.ensemble_params(cfg, 2, dt_max=[2e-4, 5e-3])
     with pytest.raises(jaxsph.SimulationError, match="ensemble member 1: run stopped") as many:
-        jaxsph.advance_ensemble(ens, carry, params, 0.01)
+        jaxsph.advance_ensemble(ens, carry, 0.01, params=params)
     # the same failure record on both paths (the overshoot, and what the step did with it)
     assert one.value.code == many.value.code and one.value.code & errors.DT_FORCED
     assert one.value.particles == many.value.particles
     assert (one.value.step, many.value.step, many.value.member) == (1, 1, 1)
-    _, out = jaxsph.advance_ensemble(ens, carry, jaxsph.ensemble_params(cfg, 2), 0.01)
+    _, out = jaxsph.advance_ensemble(ens, carry, 0.01)
     assert np.asarray(out.state.step).tolist() == [50, 50]

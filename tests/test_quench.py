@@ -9,7 +9,7 @@ import pytest
 
 import jaxsph
 from jaxsph.config import Config, ConfigError
-from jaxsph.engine.differentiable import healthy, rollout
+from jaxsph.engine.differentiable import healthy, trajectory
 from jaxsph.physics.thermostat import mean_temperature, target_temperature
 
 from ._systems import setup_system
@@ -83,6 +83,7 @@ def _mean_T_history(sim, carry, params, n_steps):
     return jax.jit(lambda c: jax.lax.scan(body, c, None, length=n_steps)[1])(carry)
 
 
+@pytest.mark.slow  # ~29 s; the thermostat's own tests (test_thermostat.py) stay in the default run
 def test_berendsen_relaxes_exponentially():
     """Static box: T_bar_{n+1} - T0 = (1 - Δt/τ_T)(T_bar_n - T0) exactly (the mass-weighted
     mean of λ² T_i is λ² T_bar), i.e. (1 - x)^n with x = Δt/τ_T, to rounding (1e-12); against
@@ -152,7 +153,7 @@ def test_gradient_in_tau_q_and_tau_T_matches_central_differences():
 
     def obs(th):
         p = p0._replace(quench_time=th[0], thermostat_tau=th[1])
-        out, integral = rollout(sim, carry, p, 24, integrand=lambda s, _: jnp.var(s.rho))
+        out, integral = trajectory(sim, carry, p, 24, integrand=lambda s, _: jnp.var(s.rho))[:2]
         e_kin = 0.5 * jnp.sum(out.state.mass * jnp.sum(out.state.vel**2, axis=1))
         return jnp.stack([integral, e_kin]), healthy(out)
 

@@ -50,3 +50,9 @@ def member_cond(pred, true_fn, false_fn, *operands):
         return jax.lax.cond(any_member(pred), mixed, false_fn, *ops)
 
     return jax.lax.cond(all_members(pred), true_fn, not_all, *operands)
+
+
+def member(tree, b: int):
+    """Member ``b`` of a batched pytree (every leaf indexed on its leading axis): one run of
+    an ensemble's carry, to be run or checked on its own."""
+    return jax.tree_util.tree_map(lambda x: x[b], tree)

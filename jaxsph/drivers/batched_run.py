@@ -42,6 +42,7 @@ def run_members(
     **Returns:** one :class:`~jaxsph.drivers.run.RunResult` per member, in order.
     """
     started = _time.perf_counter()
+    run.report_stage(progress, run.STAGE_BUILD)
     setups = [scene.build(dict(p)) for _, p in members]
     cfg = _common_config(setups)
     ctxs = [
@@ -49,6 +50,7 @@ def run_members(
         for (m, _), s in zip(members, setups, strict=True)
     ]
     dtype = ctxs[0].dtype
+    run.report_stage(progress, run.STAGE_SETUP)
     ens, carry = ensemble.setup_ensemble(
         cfg,
         np.stack([s.pos for s in setups]),
@@ -69,10 +71,11 @@ def run_members(
         )
     for b, ctx in enumerate(ctxs):
         run.write_output(ctx, 0, ens.sim, ensemble.member(carry, b))
+    run.report_stage(progress, run.STAGE_COMPILE)
     try:
         for k in range(1, len(times)):
             target = float(np.asarray(times[k], dtype=dtype))
-            ens, carry = ensemble.advance_ensemble(ens, carry, params, target)
+            ens, carry = ensemble.advance_ensemble(ens, carry, target, params=params)
             for b, ctx in enumerate(ctxs):
                 run.write_output(ctx, k, ens.sim, ensemble.member(carry, b))
             if progress is not None:

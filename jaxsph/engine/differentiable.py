@@ -24,11 +24,13 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
 
 from jaxsph.config import ConfigError, Params
+from jaxsph.core.batching import member
 from jaxsph.core.state import State
 from jaxsph.engine import errors
 from jaxsph.engine.step import Carry, neighbour_trouble
@@ -47,7 +49,8 @@ def healthy(carry: Carry):
 def check(carry: Carry, n_steps: int | None = None, *, start: Carry | None = None) -> Carry:
     """Raise on the host if a rollout did not complete; return ``carry`` otherwise.
 
-    **Arguments:** ``carry``: the output of :func:`rollout` (concrete, not traced), or a
+    **Arguments:** ``carry``: the output of :func:`rollout` or :func:`trajectory` (concrete,
+    not traced), or a
     batched carry of an ensemble (each member is checked, the error names the member);
     ``n_steps`` and ``start`` (optional): the requested number of steps and the input carry,
     to also check that ``carry.state.step == start.state.step + n_steps``.
@@ -55,12 +58,16 @@ def check(carry: Carry, n_steps: int | None = None, *, start: Carry | None = Non
     **Returns:** ``carry``. **Raises:** :class:`~jaxsph.engine.errors.SimulationError` for a
     numerical failure (the step, time and particles),
     :class:`~jaxsph.engine.errors.NeighbourListError` when the neighbour list overflowed or became
-    too short (grow the simulation and rerun).
+    too short (grow the simulation and rerun). A :class:`Trajectory` is checked by its
+    carry and returned whole.
     """
+    if isinstance(carry, Trajectory):
+        check(carry.carry, n_steps, start=start)
+        return carry
     if jnp.ndim(carry.status.code) > 0:  # a batched carry: each member in turn
         for b in range(carry.status.code.shape[0]):
-            one = jax.tree.map(lambda x, b=b: x[b], carry)
-            first = None if start is None else jax.tree.map(lambda x, b=b: x[b], start)
+            one = member(carry, b)
+            first = None if start is None else member(start, b)
             try:
                 check(one, n_steps, start=first)
             except errors.SimulationError as err:
@@ -161,6 +168,26 @@ def _chunk_sizes(n: int, levels: int, checkpoint_every: int | None) -> list[int]
     return sizes
 
 
+class Trajectory(NamedTuple):
+    """What :func:`trajectory` returns (a pytree).
+
+    - ``carry``: the final :class:`~jaxsph.engine.step.Carry` (as :func:`rollout` returns);
+    - ``integral``: the time integral of ``integrand`` over the run (None without one);
+    - ``ts`` [S]: the time of each sample, taken after every ``save_every`` steps;
+    - ``ys``: ``observe(state, params)`` of each sample, stacked on a leading axis [S];
+    - ``ok`` [S]: whether the run was :func:`healthy` at each sample (after a failure the
+      steps are skipped, so the later samples repeat the last good state).
+
+    ``ts``, ``ys`` and ``ok`` are None without ``observe``.
+    """
+
+    carry: Carry
+    integral: Any = None
+    ts: Any = None
+    ys: Any = None
+    ok: Any = None
+
+
 def rollout(
     sim,
     carry: Carry,
@@ -169,9 +196,9 @@ def rollout(
     *,
     checkpoint_every: int | None = None,
     levels: int = 2,
-    integrand: Callable[[State, Params], object] | None = None,
     guard: bool = True,
-):
+    integrand=None,
+) -> Carry:
     """Exactly ``n_steps`` steps of ``sim`` from ``carry``; pure and differentiable in
     ``params`` (forward and reverse mode), with reverse-mode memory sub-linear in ``n_steps``.
 
@@ -184,22 +211,87 @@ def rollout(
       1: every step checkpointed (n carries kept); 2 (default): chunks of ~sqrt(n) steps, each
       chunk and each step checkpointed (~2 sqrt(n) carries); 3: ~3 n^(1/3) carries.
     - ``checkpoint_every``: steps per outermost chunk (default ceil(n^((L-1)/L))).
-    - ``integrand``: optional ``f(state, params) -> pytree``; the time integral
-      sum_n f(state_{n+1}) (t_{n+1} - t_n) over the run is returned too. Skipped steps add
-      nothing (their Δt is 0). E.g. ``lambda s, p: jnp.var(s.rho)``.
     - ``guard``: wrap compiled-out parameters so that differentiating with respect to them
       raises :class:`~jaxsph.config.ConfigError` (see the module docstring).
 
-    **Returns:** the final :class:`~jaxsph.engine.step.Carry`, or ``(carry, integral)`` with an
-    ``integrand``. A failed step is not committed and the steps after a failure or after
-    neighbour-list trouble are skipped: check ``carry.status.code`` and
-    ``carry.nbrs.overflow | carry.nbrs.cutoff_short`` (:func:`healthy`), or call
-    :func:`check` on the host, before trusting the result.
+    **Returns:** the final :class:`~jaxsph.engine.step.Carry`, always (a time integral or
+    samples over the run come from :func:`trajectory`). A failed step is not committed and the
+    steps after a failure or after neighbour-list trouble are skipped: check
+    ``carry.status.code`` and ``carry.nbrs.overflow | carry.nbrs.cutoff_short``
+    (:func:`healthy`), or call :func:`check` on the host, before trusting the result.
+    """
+    if integrand is not None:
+        raise TypeError(
+            "rollout returns the final carry only: for a time integral use "
+            "jaxsph.trajectory(sim, carry, params, n_steps, integrand=f).integral"
+        )
+    return trajectory(
+        sim, carry, params, n_steps, checkpoint_every=checkpoint_every, levels=levels, guard=guard
+    ).carry
+
+
+def trajectory(
+    sim,
+    carry: Carry,
+    params: Params,
+    n_steps: int,
+    *,
+    observe: Callable[[State, Params], object] | None = None,
+    save_every: int = 1,
+    integrand: Callable[[State, Params], object] | None = None,
+    checkpoint_every: int | None = None,
+    levels: int = 2,
+    guard: bool = True,
+) -> Trajectory:
+    """:func:`rollout` that also samples and integrates observables; returns a
+    :class:`Trajectory`, whatever is asked.
+
+    **Arguments:** those of :func:`rollout`, and
+
+    - ``observe``: optional ``f(state, params) -> pytree``, sampled after every
+      ``save_every`` steps (a Python int; ``n_steps // save_every`` samples, the remaining
+      steps run after the last one). One ``lax.scan`` runs the segments, so the compile time
+      does not grow with the number of samples; each segment is checkpointed as a rollout of
+      ``save_every`` steps (``levels``, ``checkpoint_every``), and reverse mode keeps one carry
+      per sample besides.
+    - ``integrand``: optional ``f(state, params) -> pytree``; the time integral
+      sum_n f(state_{n+1}) (t_{n+1} - t_n) over the run. Skipped steps add nothing (their Δt
+      is 0). E.g. ``lambda s, p: jnp.var(s.rho)``.
     """
     if levels not in (0, 1, 2, 3):
         raise ValueError(f"levels = {levels!r}: allowed 0, 1, 2 or 3")
+    if not (isinstance(save_every, int) and save_every >= 1):
+        raise ValueError(f"save_every = {save_every!r}: allowed a whole number of steps >= 1")
     if guard:
         params = guard_params(sim.cfg, params)
+    advance, acc0 = _advancer(sim, carry, params, integrand)
+
+    def steps(n):
+        if levels == 0:
+            return _build(advance, n, [], False)
+        return _build(advance, n, _chunk_sizes(n, levels, checkpoint_every), True)
+
+    if observe is None:
+        out, acc = steps(n_steps)((carry, acc0))
+        return Trajectory(out, acc)
+    n_samples, rest = divmod(n_steps, save_every)
+    segment = steps(save_every)
+
+    def sample(x, _):
+        x = segment(x)
+        c = x[0]
+        return x, (c.state.time, observe(c.state, params), healthy(c))
+
+    x, (ts, ys, ok) = jax.lax.scan(
+        jax.checkpoint(sample, prevent_cse=False), (carry, acc0), None, length=n_samples
+    )
+    out, acc = steps(rest)(x)
+    return Trajectory(out, acc, ts, ys, ok)
+
+
+def _advancer(sim, carry: Carry, params: Params, integrand):
+    """(advance, acc0): one step of ``(carry, integral)``, skipped once the carry is unhealthy,
+    with the integrand's running time integral (None without one)."""
     t_target = jnp.asarray(jnp.inf, carry.state.time.dtype)
     step = sim.step
 
@@ -207,45 +299,46 @@ def rollout(
         return jax.lax.cond(healthy(c), lambda x: step(x, params, t_target), lambda x: x, c)
 
     if integrand is None:
-        acc0 = None
+        return (lambda x: (one(x[0]), None)), None
+    acc0 = jax.tree.map(jnp.zeros_like, integrand(carry.state, params))
 
-        def advance(x):
-            return one(x[0]), None
+    def advance(x):
+        c, acc = x
+        new = one(c)
+        dt = new.state.time - c.state.time
+        val = integrand(new.state, params)
+        return new, jax.tree.map(lambda a, v: a + dt * v, acc, val)
 
-    else:
-        acc0 = jax.tree.map(jnp.zeros_like, integrand(carry.state, params))
-
-        def advance(x):
-            c, acc = x
-            new = one(c)
-            dt = new.state.time - c.state.time
-            val = integrand(new.state, params)
-            return new, jax.tree.map(lambda a, v: a + dt * v, acc, val)
-
-    def scan(fn, x, length):
-        if length == 0:
-            return x
-        if length == 1:
-            return fn(x)
-        return jax.lax.scan(lambda y, _: (fn(y), None), x, None, length=length)[0]
-
-    def build(n, sizes, ckpt_step):
-        """x -> x over exactly n steps, with the block sizes ``sizes`` (outermost first)."""
-        inner = jax.checkpoint(advance, prevent_cse=False) if ckpt_step else advance
-        if not sizes:
-            return lambda x: scan(inner, x, n)
-        k, rest = sizes[0], sizes[1:]
-        q, r = divmod(n, k)
-        full = jax.checkpoint(build(k, rest, ckpt_step), prevent_cse=False)
-        tail = jax.checkpoint(build(r, _chunk_sizes(r, len(rest) + 1, None), ckpt_step))
-        return lambda x: scan(tail, scan(full, x, q), 1 if r else 0)
-
-    if levels == 0:
-        run = build(n_steps, [], False)
-    else:
-        run = build(n_steps, _chunk_sizes(n_steps, levels, checkpoint_every), True)
-    out, acc = run((carry, acc0))
-    return out if integrand is None else (out, acc)
+    return advance, acc0
 
 
-__all__ = ["rollout", "check", "healthy", "trouble", "compiled_out", "guard_params"]
+def _scan(fn, x, length):
+    if length == 0:
+        return x
+    if length == 1:
+        return fn(x)
+    return jax.lax.scan(lambda y, _: (fn(y), None), x, None, length=length)[0]
+
+
+def _build(advance, n, sizes, ckpt_step):
+    """x -> x over exactly n steps, with the block sizes ``sizes`` (outermost first)."""
+    inner = jax.checkpoint(advance, prevent_cse=False) if ckpt_step else advance
+    if not sizes:
+        return lambda x: _scan(inner, x, n)
+    k, rest = sizes[0], sizes[1:]
+    q, r = divmod(n, k)
+    full = jax.checkpoint(_build(advance, k, rest, ckpt_step), prevent_cse=False)
+    tail = jax.checkpoint(_build(advance, r, _chunk_sizes(r, len(rest) + 1, None), ckpt_step))
+    return lambda x: _scan(tail, _scan(full, x, q), 1 if r else 0)
+
+
+__all__ = [
+    "rollout",
+    "trajectory",
+    "Trajectory",
+    "check",
+    "healthy",
+    "trouble",
+    "compiled_out",
+    "guard_params",
+]

@@ -8,9 +8,9 @@ what it would alone: a member equals its unbatched run to rounding (1e-10 in flo
 
 Typical use::
 
-    ens, carry = setup_ensemble(cfg, pos, mass, T=[0.7, 0.8, 0.9])     # pos [N, d] or [B, N, d]
     params = ensemble_params(cfg, 3, T0=[0.7, 0.8, 0.9])
-    ens, carry = advance_ensemble(ens, carry, params, 1.0)
+    ens, carry = setup_ensemble(cfg, pos, mass, params=params)  # each member starts at its T0
+    ens, carry = advance_ensemble(ens, carry, 1.0)               # with the params of set-up
     s = member(carry, 1).state
 """
 
@@ -28,6 +28,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 from jax.tree_util import tree_map
 
 from jaxsph.config import Config, ConfigError, Params, run_dtype
+from jaxsph.core.batching import member
 from jaxsph.engine import host_loop
 from jaxsph.engine.memory import guard_search
 from jaxsph.engine.scan import make_chunk
@@ -55,8 +56,11 @@ class Ensemble:
 
     batched = True
 
-    def __init__(self, cfg: Config, spec: NeighbourSpec, n: int, size: int, devices=None):
+    def __init__(
+        self, cfg: Config, spec: NeighbourSpec, n: int, size: int, devices=None, params=None
+    ):
         self.cfg, self.spec, self.n, self.size = cfg, spec, n, size
+        self.params = params  # the members' Params [size] (None: cfg's for every member)
         self.devices = _pick_devices(devices)
         self.sim = Simulation(cfg, spec, n)
         self.builder = NeighbourBuilder(spec, n, cfg.dim)
@@ -130,7 +134,7 @@ class Ensemble:
 
     def resized(self, spec: NeighbourSpec) -> Ensemble:
         """This ensemble (same members and devices) with neighbour spec ``spec``."""
-        return Ensemble(self.cfg, spec, self.n, self.size, self.devices)
+        return Ensemble(self.cfg, spec, self.n, self.size, self.devices, self.params)
 
     def grown(self, out: Carry, members: Sequence[int]) -> Ensemble:
         """A larger common spec after ``members`` of ``out`` reported neighbour trouble."""
@@ -166,7 +170,17 @@ def ensemble_params(cfg: Config, size: int, dtype=None, **values) -> Params:
 
 
 def setup_ensemble(
-    cfg: Config, pos, mass, *, size=None, T=None, u=None, vel=None, dtype=None, devices=None
+    cfg: Config,
+    pos,
+    mass,
+    *,
+    params=None,
+    size=None,
+    T=None,
+    u=None,
+    vel=None,
+    dtype=None,
+    devices=None,
 ):
     """Initial states of an ensemble and its :class:`Ensemble`.
 
@@ -174,11 +188,19 @@ def setup_ensemble(
     ``T`` / ``u`` / ``vel`` shared or per member (a leading axis of length B; a length-B
     sequence of scalars for ``T``). ``size`` is B when nothing else says it. ``devices``: see
     :class:`Ensemble` (default: all of them).
+    ``params``: the members' :class:`~jaxsph.config.Params` (:func:`ensemble_params`): each
+    member is set up with its own values (as :func:`~jaxsph.engine.simulation.setup` with
+    ``params=``), starts at its own T0 (its ``quench_from`` with a quench) unless ``T`` or
+    ``u`` is given, and :func:`advance_ensemble` runs with them unless told otherwise.
 
     **Returns:** ``(ens, carry)``, ``carry`` a :class:`~jaxsph.engine.step.Carry` with leaves [B,
     ...].
     """
     pos = np.asarray(pos)
+    if params is not None:
+        size = _batch_size(size, pos, T, u, vel, mass, len(np.asarray(params.T0)))
+        if T is None and u is None:
+            T = np.asarray(params.T0 if cfg.quench_from is None else params.quench_from)
     size = _batch_size(size, pos, T, u, vel, mass)
     members = []
     for b in range(size):
@@ -191,28 +213,24 @@ def setup_ensemble(
                 u=None if u is None else _take(u, b, 2),
                 vel=None if vel is None else _take(vel, b, 3),
                 dtype=dtype,
+                params=None if params is None else member(params, b),
             )
         )
     spec = _common_spec(cfg, [s for s, _ in members], [c.nbrs for _, c in members])
     states = [c.state for _, c in members]
     spec = common_grid(cfg, spec, states)
     _guard_batch(cfg, spec, states)  # all members' lists at once, before they are built
-    ens = Ensemble(cfg, spec, states[0].n, size, devices)
+    ens = Ensemble(cfg, spec, states[0].n, size, devices, params)
     nbrs = _common_neighbours(ens.builder, states)
     return ens, Carry(_stack(states), nbrs, _stack([c.status for _, c in members]))
-
-
-def member(carry: Carry, b: int) -> Carry:
-    """Member ``b`` of a batched carry (runs unbatched on ``ens.sim``)."""
-    return jax.tree_util.tree_map(lambda x: x[b], carry)
 
 
 def advance_ensemble(
     ens: Ensemble,
     carry: Carry,
-    params: Params,
     t_target: float,
     *,
+    params: Params | None = None,
     steps_per_chunk=None,
     retries: int = 2,
     max_grows: int = 8,
@@ -225,28 +243,33 @@ def advance_ensemble(
     ``retries`` times with wider lists, and any other failure raises
     :class:`~jaxsph.engine.errors.SimulationError` naming the member (``err.member``).
 
+    ``params``: the members' :class:`~jaxsph.config.Params` [B] (default: those given to
+    :func:`setup_ensemble`, else ``ens.cfg``'s for every member). The arguments are those of
+    :func:`~jaxsph.engine.simulation.advance`.
+
     **Returns:** ``(ens, carry)``; ``ens`` may be re-sized.
     """
-    if steps_per_chunk is None:
-        steps_per_chunk = host_loop.chunk_length(carry, t_target, float(jnp.max(params.dt_max)))
-    return host_loop.run_to(
-        ens,
-        carry,
-        params,
-        t_target,
-        steps_per_chunk=steps_per_chunk,
-        retries=retries,
-        max_grows=max_grows,
-    )
+    if isinstance(t_target, Params):
+        raise TypeError(
+            "advance_ensemble(ens, carry, t_target, *, params=None): pass the parameters "
+            "as params=..., after the target time"
+        )
+    if params is None:
+        params = ens.params
+    if params is None:
+        params = ensemble_params(ens.cfg, ens.size, carry.state.time.dtype)
+    return host_loop.run_to(ens, carry, params, t_target, steps_per_chunk, retries, max_grows)
 
 
 # ---------------------------------------------------------------------------------------------
 
 
-def _batch_size(size, pos, T, u, vel, mass) -> int:
+def _batch_size(size, pos, T, u, vel, mass, params_size=None) -> int:
     """B from ``size`` and the leading axes: pos [B, N, d], T [B] or [B, N], u [B, N],
-    vel [B, N, d], mass [B, N]; all that give one must agree."""
+    vel [B, N, d], mass [B, N], the params' [B]; all that give one must agree."""
     sizes = set() if size is None else {int(size)}
+    if params_size is not None:
+        sizes.add(int(params_size))
     for x, batched_ndim in ((pos, 3), (u, 2), (vel, 3), (mass, 2)):
         if x is not None and np.ndim(x) == batched_ndim:
             sizes.add(np.shape(x)[0])

@@ -63,13 +63,15 @@ def run_to(
     carry: Carry,
     params,
     t_target: float,
-    *,
-    steps_per_chunk: int,
+    steps_per_chunk: int | None = None,
     retries: int = 2,
     max_grows: int = 8,
 ):
     """Run every member of ``carry`` to ``t_target`` with ``engine`` (see the module
-    docstring). **Returns:** ``(engine, carry)``; ``engine`` may be re-sized."""
+    docstring); ``steps_per_chunk`` None: :func:`chunk_length` at the largest ``dt_max``.
+    **Returns:** ``(engine, carry)``; ``engine`` may be re-sized."""
+    if steps_per_chunk is None:
+        steps_per_chunk = chunk_length(carry, t_target, float(np.max(np.asarray(params.dt_max))))
     dtype = np.asarray(carry.state.time).dtype
     target = np.asarray(t_target, dtype)
     redos = grows = 0

@@ -103,11 +103,14 @@ def _check_support(cfg: Config, h) -> None:
         )
 
 
-def setup(cfg: Config, pos, mass, *, vel=None, u=None, T=None, ids=None, dtype=None):
+def setup(cfg: Config, pos, mass, *, vel=None, u=None, T=None, ids=None, dtype=None, params=None):
     """Initial state, neighbours and a :class:`Simulation` for particles at ``pos``.
 
     **Arguments:** ``pos`` [N, d] in [0, box); ``mass`` [N] or scalar; either ``u`` [N] or
     ``T`` (scalar or [N]; then u = k_B T - a rho with the SPH density, docs/equations.md §12).
+    ``params``: the :class:`~jaxsph.config.Params` the run will advance with, when they differ
+    from ``cfg``'s (the h solve's N_ngb, the a and k_B of u, the initial rates and Δt_max are
+    then theirs); pass the same to :func:`advance`.
 
     **Returns:** ``(sim, carry)`` with ``carry`` a :class:`Carry`.
     """
@@ -117,7 +120,7 @@ def setup(cfg: Config, pos, mass, *, vel=None, u=None, T=None, ids=None, dtype=N
     if dim != cfg.dim:
         raise ConfigError(f"invalid pos: {dim}-dimensional positions for dim = {cfg.dim}")
     cfg.validate(n)  # the nominal support is under half the box
-    params = cfg.params(dtype)
+    params = cfg.params(dtype) if params is None else jax.tree.map(_as(dtype), params)
     mass = jnp.broadcast_to(jnp.asarray(mass, dtype), (n,))
     spec, nbrs, dens = initial_density(cfg, pos, mass, params)
     _check_support(cfg, dens.h)
@@ -158,11 +161,16 @@ def setup(cfg: Config, pos, mass, *, vel=None, u=None, T=None, ids=None, dtype=N
     return sim, Carry(state, nbrs, errors.Status.healthy(dtype))
 
 
+def _as(dtype):
+    return lambda x: jnp.asarray(x, dtype)
+
+
 def advance(
     sim: Simulation,
     carry: Carry,
     t_target: float,
     *,
+    params: Params | None = None,
     steps_per_chunk: int | None = None,
     retries: int = 2,
     max_grows: int = 8,
@@ -178,18 +186,15 @@ def advance(
     a blow-up) stops the run with :class:`~jaxsph.engine.errors.NeighbourListError` instead of
     growing the list without end.
 
+    ``params``: the :class:`~jaxsph.config.Params` to run with (default ``sim.cfg``'s); one
+    compiled simulation serves every value, as for :func:`jaxsph.engine.ensemble.advance_ensemble`.
+
     **Returns:** ``(sim, carry)``; ``sim`` may be a re-sized simulation.
     """
-    cfg = sim.cfg
-    if steps_per_chunk is None:
-        steps_per_chunk = host_loop.chunk_length(carry, t_target, cfg.dt_max)
+    dtype = carry.state.time.dtype
+    params = sim.cfg.params(dtype) if params is None else jax.tree.map(_as(dtype), params)
+    engine = host_loop.SingleEngine(sim)
     engine, carry = host_loop.run_to(
-        host_loop.SingleEngine(sim),
-        carry,
-        cfg.params(carry.state.time.dtype),
-        t_target,
-        steps_per_chunk=steps_per_chunk,
-        retries=retries,
-        max_grows=max_grows,
+        engine, carry, params, t_target, steps_per_chunk, retries, max_grows
     )
     return engine.sim, carry

@@ -32,7 +32,7 @@ import optax
 
 from jaxsph.config import Params
 from jaxsph.core.state import kinetic_energy
-from jaxsph.engine.differentiable import healthy
+from jaxsph.engine.differentiable import healthy, trajectory
 from jaxsph.engine.differentiable import rollout as _rollout
 
 __all__ = [
@@ -279,22 +279,26 @@ def kinetic_energy_curve(
     """E_kin after each of ``n_samples`` segments of ``steps_per_sample`` steps.
 
     **Arguments:** ``sim``, ``carry``, ``params`` as :func:`conduction_temperature`; the counts
-    are Python ints (one ``lax.scan`` over the segments, so the compile time does not grow with
-    ``n_samples``); ``levels``: checkpoint nesting of each segment
-    (:func:`jaxsph.rollout`; 0 compiles fastest, holds every step for reverse mode).
+    are Python ints (:func:`jaxsph.trajectory` with ``save_every``: one ``lax.scan`` over the
+    segments, so the compile time does not grow with ``n_samples``); ``levels``: checkpoint
+    nesting of each segment (0 compiles fastest, holds every step for reverse mode).
 
     **Returns:** ``(t, E)``: the sample times and kinetic energies, JAX arrays [n_samples],
     differentiable in ``params``; E is NaN from the first sample after a failure or a
     neighbour-list overflow on.
     """
 
-    def segment(c, _):
-        c = _run(sim, c, params, steps_per_sample, levels)
-        # from a failure on the samples are NaN (the steps after it were skipped)
-        return c, (c.state.time, jnp.where(healthy(c), kinetic_energy(c.state), jnp.nan))
-
-    _, (t, e) = jax.lax.scan(segment, carry, None, length=n_samples)
-    return t, e
+    run = trajectory(
+        sim,
+        carry,
+        params,
+        n_samples * steps_per_sample,
+        observe=lambda s, _: kinetic_energy(s),
+        save_every=steps_per_sample,
+        levels=levels,
+    )
+    # from a failure on the samples are NaN (the steps after it were skipped)
+    return run.ts, jnp.where(run.ok, run.ys, jnp.nan)
 
 
 def viscosity_loss(sim, carry, E_measured, steps_per_sample: int, *, params=None, levels=2):
