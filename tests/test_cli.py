@@ -15,7 +15,7 @@ import pytest
 import jaxsph
 from jaxsph import scenes
 from jaxsph.drivers.cli import ProgressLine, build_parser, main, read_toml
-from jaxsph.drivers.run import output_times
+from jaxsph.drivers.run import STAGE_BUILD, STAGE_COMPILE, STAGE_SETUP, output_times
 from jaxsph.engine.memory import FIXED_BYTES
 from jaxsph.io import list_snapshots, read_series, read_snapshot
 
@@ -528,6 +528,20 @@ def test_progress_off_a_terminal_is_plain_lines_and_names_the_member():
     slow(0.0, 0, 1.0)
     slow(0.5, 5, 1.0)
     assert quiet.getvalue() == ""
+
+
+def test_progress_names_each_stage_before_the_first_output(tmp_path, capsys):
+    """Off a terminal a run says, in order, when it builds its start, sets up, and compiles,
+    with the time each stage took, before its progress lines (the same tiny conduction run
+    as above: its programs are compiled already)."""
+    out = tmp_path / "conduction"
+    assert main(["run", "conduction", *sets(), "--out", str(out)]) == 0
+    lines = [x for x in capsys.readouterr().err.splitlines() if x.startswith("jaxsph: ")]
+    stages = [STAGE_BUILD, STAGE_SETUP, STAGE_COMPILE, "first output at t = 0.002"]
+    where = [next(i for i, x in enumerate(lines) if x.startswith("jaxsph: " + s)) for s in stages]
+    assert where == sorted(where) and where[0] == 1  # after "running conduction into ..."
+    assert all("(the last stage took " in lines[i] for i in where[1:])
+    assert lines[-1].startswith(f"jaxsph: done {out}")
 
 
 @pytest.mark.slow

@@ -454,6 +454,17 @@ class ProgressLine:
         self.last_step = -1
         self.printed = -math.inf
         self.shown = False
+        self.staged = None  # (text, wall time) of the stage under way before the first output
+
+    def stage(self, text: str) -> None:
+        """A stage before the first output begins (building the start, the set-up, the
+        compilation): one line, with the time the stage before it took."""
+        now = time.perf_counter()
+        self.close()
+        took = "" if self.staged is None else _took(now - self.staged[1])
+        self.stream.write(f"jaxsph: {text}{took}\n")
+        self.stream.flush()
+        self.staged = (text, now)
 
     def __call__(self, t: float, step: int, t_end: float) -> None:
         now = time.perf_counter()
@@ -461,6 +472,12 @@ class ProgressLine:
             self.close()
             self.member += 1
             self.start, self.last_step, self.printed = (now, t, step), step, now
+            if self.staged is not None:  # the end of the stages before it
+                who = f"member {self.member} of {self.members}: " if self.members > 1 else ""
+                took = _took(now - self.staged[1])
+                self.stream.write(f"jaxsph: {who}first output at t = {t:.4g}{took}\n")
+                self.stream.flush()
+                self.staged = None
             return
         self.last_step = step
         wall0, t0, step0 = self.start
@@ -482,6 +499,10 @@ class ProgressLine:
             self.stream.write("\n")
             self.stream.flush()
             self.shown = False
+
+
+def _took(seconds: float) -> str:
+    return f" (the last stage took {_duration(seconds)})"
 
 
 def _duration(seconds: float) -> str:

@@ -56,6 +56,7 @@ def _build_and_run(spec, params, outdir, progress, on_start=None) -> run.RunResu
     """Build the scene's start (the glass may be relaxed here) and run it; the wall time
     includes the build."""
     started = _time.perf_counter()
+    run.report_stage(progress, run.STAGE_BUILD)
     return run.run(
         spec.build(params), outdir, progress=progress, started=started, on_start=on_start
     )

@@ -107,6 +107,20 @@ class StartEstimate(NamedTuple):
 #: Called once after a run's set-up with its :class:`StartEstimate`.
 StartFn = Callable[[StartEstimate], None]
 
+#: The stages of a run before its first output, as :func:`report_stage` names them.
+STAGE_BUILD = "building the start (a new glass is relaxed once, then read from its cache)"
+STAGE_SETUP = "setting up: the h solve and the neighbour lists"
+STAGE_COMPILE = "compiling the step and running to the first output"
+
+
+def report_stage(progress, text: str) -> None:
+    """Tell ``progress`` that a stage of the run begins, when it listens for them (has a
+    ``stage(text)`` method, as the command line's progress line does); a plain
+    :data:`ProgressFn` is left alone."""
+    stage = getattr(progress, "stage", None)
+    if stage is not None:
+        stage(text)
+
 
 @dataclasses.dataclass
 class _Context:
@@ -151,6 +165,7 @@ def run(
     ``time.perf_counter()`` the wall time counts from (default: now); ``on_start`` is called
     with the run's :class:`StartEstimate` after the set-up."""
     ctx = new_context(scene, outdir, progress, started)
+    report_stage(progress, STAGE_SETUP)
     sim, carry = setup(
         scene.config, scene.pos, scene.mass, vel=scene.vel, u=scene.u, T=scene.T, dtype=ctx.dtype
     )
@@ -159,6 +174,7 @@ def run(
         params = scene.config.params(ctx.dtype)
         on_start(start_estimate(engine, carry, params, ctx.times, scene.config, outdir=outdir))
     write_output(ctx, 0, sim, carry)
+    report_stage(progress, STAGE_COMPILE)
     return _drive(ctx, sim, carry, 0)
 
 
@@ -283,6 +299,7 @@ def restart_run(outdir, *, t_end: float | None = None, progress: ProgressFn | No
         series=series,
         progress=progress,
     )
+    report_stage(progress, STAGE_COMPILE)
     return _drive(ctx, sim, carry, index)
 
 
