@@ -58,6 +58,7 @@ def _energy_error(sim, carry, dt, t_end=0.1, chunk=50):
     return err, float(dp.max()) / float(jnp.sum(s.mass * jnp.linalg.norm(s.vel, axis=1)))
 
 
+@pytest.mark.slow  # ~57 s; the cohesive force = -grad E check (test_force_gradient.py) stays
 def test_energy_is_conserved_to_second_order_with_cohesion():
     """λ = 2, viscosity and conduction on, no thermostat. tests/test_energy.py asks 1e-4 over
     500 steps and an error ratio 3..5 on halving Δt for λ = 1; measured here: 1.56e-4 at

@@ -50,6 +50,7 @@ def start():
     return jaxsph.setup(CFG, pos, 0.5 / len(pos), T=0.8)
 
 
+@pytest.mark.slow  # ~26 s with its set-up; CI has no GPU, it checks the lowering only
 def test_rollout_and_its_kappa_gradient_lower_for_cuda(start):
     sim, carry = start
     params = CFG.params()

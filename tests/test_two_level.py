@@ -50,6 +50,7 @@ def runs():
     return out
 
 
+@pytest.mark.slow  # ~37 s with its runs; the lists themselves are checked in test_cell_search.py
 def test_two_level_list_gives_the_one_level_physics(runs):
     # the pairs beyond the support add exactly zero: only the order of summation differs
     _, one = runs[None]
