@@ -294,9 +294,13 @@ def test_estimate_line_comes_before_the_steps_and_leaves_the_run_unchanged(
     argv = ["run", "spinodal", *sets(T0=0.75), "--out", str(out), "--estimate"]
     assert main(argv) == 0
     progress = ("jaxsph: t = ", "jaxsph: member ")  # plain progress lines, off a terminal
-    err = [x for x in capsys.readouterr().err.splitlines() if not x.startswith(progress)]
+    every = capsys.readouterr().err.splitlines()
+    err = [x for x in every if not x.startswith(progress) and not _is_stage(x)]
     assert err[0] == f"jaxsph: running spinodal into {out}"
     line = err[1]
+    # the estimate comes after the set-up, before the compilation
+    assert every.index(line) == _stage_index(every, STAGE_SETUP) + 1
+    assert every.index(line) + 1 == _stage_index(every, STAGE_COMPILE)
     assert line.startswith(f"jaxsph: estimate ({out}): memory ") and "GB available" in line
     memory_gb = float(line.split("memory ")[1].split(" GB")[0])
     fixed_gb = FIXED_BYTES / 1e9  # the guard's fixed part (compiling), plus MB for 400 particles
@@ -530,6 +534,15 @@ def test_progress_off_a_terminal_is_plain_lines_and_names_the_member():
     assert quiet.getvalue() == ""
 
 
+def _is_stage(line: str) -> bool:
+    stages = (STAGE_BUILD, STAGE_SETUP, STAGE_COMPILE, "first output at t = ")
+    return line.startswith(tuple("jaxsph: " + s for s in stages))
+
+
+def _stage_index(lines, stage: str) -> int:
+    return next(i for i, x in enumerate(lines) if x.startswith("jaxsph: " + stage))
+
+
 def test_progress_names_each_stage_before_the_first_output(tmp_path, capsys):
     """Off a terminal a run says, in order, when it builds its start, sets up, and compiles,
     with the time each stage took, before its progress lines (the same tiny conduction run
@@ -538,7 +551,7 @@ def test_progress_names_each_stage_before_the_first_output(tmp_path, capsys):
     assert main(["run", "conduction", *sets(), "--out", str(out)]) == 0
     lines = [x for x in capsys.readouterr().err.splitlines() if x.startswith("jaxsph: ")]
     stages = [STAGE_BUILD, STAGE_SETUP, STAGE_COMPILE, "first output at t = 0.002"]
-    where = [next(i for i, x in enumerate(lines) if x.startswith("jaxsph: " + s)) for s in stages]
+    where = [_stage_index(lines, s) for s in stages]
     assert where == sorted(where) and where[0] == 1  # after "running conduction into ..."
     assert all("(the last stage took " in lines[i] for i in where[1:])
     assert lines[-1].startswith(f"jaxsph: done {out}")
