@@ -153,6 +153,7 @@ def test_an_unknown_key_or_preset_is_refused_before_jax_is_imported(tmp_path):
         (["--preset", "Paper"], ["unknown preset 'Paper' for scene default", "allowed paper"]),
         (["slab", "--preset", "paper"], ["unknown preset 'paper' for scene slab", "allowed none"]),
         (["--set", "preset=paper"], ["invalid --set preset=paper", "--preset NAME"]),
+        (["defualt"], ["unknown scene 'defualt'", "did you mean default?", "allowed collision"]),
     ],
 )
 def test_an_unknown_preset_exits_2_with_one_line(args, words, tmp_path, capsys):

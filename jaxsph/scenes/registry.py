@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from jaxsph.config import DTYPES, Config, ConfigError
-from jaxsph.keys import unknown_key_message
+from jaxsph.keys import suggest, unknown_key_message
 from jaxsph.presets import unknown_preset_message
 
 #: Scene keys every scene has, with their kinds (see :func:`coerce`).
@@ -143,7 +143,9 @@ def register(scene: Scene) -> Scene:
 def get_scene(name: str) -> Scene:
     """The registered scene ``name``; ConfigError naming the allowed ones otherwise."""
     if name not in _SCENES:
-        raise ConfigError(f"unknown scene {name!r}: allowed {', '.join(_SCENES)}")
+        close = suggest(name, _SCENES)
+        hint = f"did you mean {' or '.join(close)}? " if close else ""
+        raise ConfigError(f"unknown scene {name!r}: {hint}allowed {', '.join(_SCENES)}")
     return _SCENES[name]
 
 
