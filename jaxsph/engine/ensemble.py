@@ -32,9 +32,9 @@ from jaxsph.core.batching import member
 from jaxsph.engine import host_loop
 from jaxsph.engine.memory import guard_search
 from jaxsph.engine.scan import make_chunk
-from jaxsph.engine.simulation import Simulation, setup
+from jaxsph.engine.simulation import Simulation, compiled, setup
 from jaxsph.engine.sizing import common_grid, grown_spec, widened_spec
-from jaxsph.engine.step import Carry, make_dynamic_step, make_static_step
+from jaxsph.engine.step import Carry
 from jaxsph.neighbours.lists import NeighbourBuilder, Neighbours, NeighbourSpec, plan_blocks
 
 
@@ -63,10 +63,9 @@ class Ensemble:
         self.params = params  # the members' Params [size] (None: cfg's for every member)
         self.devices = _pick_devices(devices)
         self.sim = Simulation(cfg, spec, n)
-        self.builder = NeighbourBuilder(spec, n, cfg.dim)
-        make = make_static_step if cfg.fixed_particles else make_dynamic_step
-        self.step = make(cfg, self.builder, batched=True)
-        self._chunks = {}
+        # shared with every equal ensemble in the process (compiled once)
+        layout = (size, tuple(self.devices))
+        self.builder, self.step, self._chunks = compiled(cfg, spec, n, True, layout)
 
     @property
     def mesh(self) -> Mesh:

@@ -8,6 +8,8 @@ differentiable run (see :mod:`jaxsph.engine.differentiable` for long, checkpoint
 
 from __future__ import annotations
 
+import functools
+
 import jax
 import jax.numpy as jnp
 
@@ -16,6 +18,7 @@ from jaxsph.core.state import State
 from jaxsph.engine import errors, host_loop
 from jaxsph.engine.memory import guard_search
 from jaxsph.engine.scan import make_chunk
+from jaxsph.engine.sizing import builder as shared_builder
 from jaxsph.engine.sizing import grown_spec, initial_density, widened_spec
 from jaxsph.engine.step import (
     Carry,
@@ -33,15 +36,14 @@ class Simulation:
 
     Create with :func:`setup`. ``advance(sim, carry, t)`` runs on the host with overflow redos;
     ``run_steps(carry, params, n)`` is a pure, differentiable function of ``params``.
-    The jitted chunks are cached per chunk length.
+    The jitted chunks are cached per chunk length, and shared by every simulation of the
+    same (configuration, spec, N) in the process (:func:`compiled`): setting the same run up
+    again, in a notebook cell or a sweep, compiles nothing new.
     """
 
     def __init__(self, cfg: Config, spec: NeighbourSpec, n: int):
         self.cfg, self.spec, self.n = cfg, spec, n
-        self.builder = NeighbourBuilder(spec, n, cfg.dim)
-        make = make_static_step if cfg.fixed_particles else make_dynamic_step
-        self.step = make(cfg, self.builder)
-        self._chunks = {}
+        self.builder, self.step, self._chunks = compiled(cfg, spec, n)
 
     def chunk_fn(self, n_steps: int):
         """The jitted chunk of ``n_steps`` steps (compiled once per length)."""
@@ -81,6 +83,20 @@ class Simulation:
         """A new jax-md allocation at ``state`` (refused if it cannot fit in memory)."""
         guard_search(self.cfg, state.pos, self.spec)
         return self.builder.allocate(state.pos, state.h)
+
+
+@functools.lru_cache(maxsize=32)
+def compiled(
+    cfg: Config, spec: NeighbourSpec, n: int, batched: bool = False, layout=None
+) -> tuple[NeighbourBuilder, object, dict]:
+    """(builder, step, jitted chunks by key) of one (configuration, spec, N): a memo of pure
+    functions over frozen, hashable keys, so that equal simulations (and equal ensembles:
+    ``batched``, with ``layout`` = (members, devices)) share their compiled programs.
+    ``jax.clear_caches()`` still frees the compiled code."""
+    builder = shared_builder(spec, n, cfg.dim)
+    make = make_static_step if cfg.fixed_particles else make_dynamic_step
+    step = make(cfg, builder, batched=True) if batched else make(cfg, builder)
+    return builder, step, {}
 
 
 def _check_support(cfg: Config, h) -> None:

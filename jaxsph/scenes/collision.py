@@ -99,6 +99,5 @@ COLLISION = register(
         defaults=_defaults,
         build=build,
         keys=KEYS,
-        default_dim=2,
     )
 )

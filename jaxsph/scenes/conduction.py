@@ -80,7 +80,6 @@ CONDUCTION = register(
         defaults=lambda dim: _defaults(dim, fixed=True),
         build=lambda params: build("conduction", params),
         keys=KEYS,
-        default_dim=2,
         presets=scene_presets("conduction"),
     )
 )
@@ -92,7 +91,6 @@ CONDUCTION_DYNAMIC = register(
         defaults=lambda dim: _defaults(dim, fixed=False),
         build=lambda params: build("conduction-dynamic", params),
         keys=KEYS,
-        default_dim=2,
         presets=scene_presets("conduction-dynamic"),
     )
 )

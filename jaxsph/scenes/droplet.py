@@ -224,7 +224,6 @@ DROPLET = register(
         defaults=_defaults,
         build=lambda params: build("droplet", params),
         keys=KEYS,
-        default_dim=2,
         series=(SERIES_COLUMNS, series_row),
     )
 )
@@ -239,6 +238,5 @@ COALESCENCE = register(
         defaults=lambda dim: _defaults(dim, coalescence=True),
         build=lambda params: build("coalescence", params, coalescence=True),
         keys=COALESCENCE_KEYS,
-        default_dim=2,
     )
 )

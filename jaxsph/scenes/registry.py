@@ -112,6 +112,8 @@ class Scene:
     - ``series``: ``(columns, row)``, the scene's own ``series.csv`` columns and the function
       ``row(pos, rho, T, P, h, mass, box, params)`` giving them for one output; None: none.
     - ``presets``: preset name -> keys laid over the defaults (:mod:`jaxsph.presets`).
+    - ``default_dim``: the dimension when ``dim`` is not given (2 for every scene: a default
+      runs in minutes on a laptop; 3D is ``--set dim=3`` or a preset).
     """
 
     name: str
@@ -119,7 +121,7 @@ class Scene:
     defaults: Callable[[int], dict[str, Any]]
     build: Callable[[dict[str, Any]], SceneSetup]
     keys: Mapping[str, str] = dataclasses.field(default_factory=dict)
-    default_dim: int = 3
+    default_dim: int = 2
     members: Callable[[dict[str, Any]], list[tuple[str, dict[str, Any]]]] | None = None
     series: tuple[tuple[str, ...], Callable[..., dict[str, float]]] | None = None
     presets: Mapping[str, Mapping[str, Any]] = dataclasses.field(default_factory=dict)

@@ -172,7 +172,6 @@ SLAB = register(
         defaults=_defaults,
         build=lambda params: build("slab", params),
         keys=KEYS,
-        default_dim=2,
         series=(SERIES_COLUMNS, series_row),
     )
 )

@@ -131,7 +131,6 @@ def _spinodal_scene(name: str, summary: str, defaults, keys=KEYS, members=None) 
             build=lambda params: build(name, params),
             keys=keys,
             members=members,
-            default_dim=2,
             presets=scene_presets(name),
         )
     )
