@@ -3,6 +3,7 @@
     python benchmarks/surface_tension.py --case slab --out runs/sigma      # mechanical route
     python benchmarks/surface_tension.py --case 0.2 --out runs/sigma       # one droplet radius
     python benchmarks/surface_tension.py --report --out runs/sigma         # tables + fits
+    python benchmarks/surface_tension.py --tension-fit runs/sigma_T*       # sigma(T), exponent
 
 Every case runs at the same particle mass (the resolution): m = m_ref, the mass of a 2D
 ``droplet`` with R = 0.2 and ``--n-ref`` particles (1981 for N = 2000), so each droplet's N
@@ -19,6 +20,9 @@ are the standard error over those outputs (correlated outputs: an underestimate,
   (:func:`jaxsph.analysis.surface.pressure_tensor`) and sigma = (L/2)(Pi_xx - Pi_yy).
 - ``--report``: sigma from the Laplace fit ΔP = sigma / R (through the origin, and with an
   offset) against the mechanical sigma; writes OUT/surface_tension.md and .json.
+- ``--tension-fit DIR...``: the slab cases of several run directories (one T0 each, see
+  ``--slab-fraction`` and ``--mass-T0``): sigma(T) beside the sharp-kink estimate
+  (:func:`jaxsph.analysis.surface.kink_tension`) and the fit sigma = A (1 - T/T_c)^mu.
 """
 
 from __future__ import annotations
@@ -52,8 +56,13 @@ def run_case(case, args):
     import jaxsph
     from jaxsph import scenes
     from jaxsph.analysis.surface import laplace_pressure, mechanical_tension, pressure_tensor
+    from jaxsph.analysis.thermo import binodal
 
-    m, rho_l, rho_v = _mass_ref(args.n_ref, args.T0)
+    # the resolution: the mass of the reference droplet at --mass-T0 (default: T0 itself)
+    m = _mass_ref(args.n_ref, args.mass_T0 or args.T0)[0]
+    rho_v, rho_l, _ = binodal(args.T0, 2.0, 0.5, 1.0)
+    if args.slab_fraction is not None:  # the slab's liquid fills this fraction of the box
+        args.slab_rho0 = rho_v + args.slab_fraction * (rho_l - rho_v)
     common = {
         "T0": args.T0,
         "cohesion_range": args.lam,
@@ -175,6 +184,46 @@ def report(args):
     (out / "surface_tension.json").write_text(json.dumps(summary, indent=1))
 
 
+def tension_fit(dirs, a=2.0, b=0.5, k_B=1.0, dim=2):
+    """sigma(T) from the slab case of each directory, the kink estimate at its own H, and
+    power-law fits in 1 - T/T_c over all points and over the three nearest T_c."""
+    from jaxsph.analysis.surface import kink_tension, tension_exponent
+    from jaxsph.analysis.thermo import binodal, critical_point
+
+    T_c = critical_point(a, b, k_B)[0]
+    rows = []
+    for d in dirs:
+        c = json.loads((Path(d) / "case_slab.json").read_text())
+        p = c["params"]
+        late = [r for r in c["rows"] if r["t"] >= p["t_avg"] - 1e-9]
+        sig, err = _mean_se([r["sigma"] for r in late])
+        rho_v, rho_l, _ = binodal(p["T0"], a, b, k_B)
+        H = p["lam"] * c["h_liq"]
+        rows.append((p["T0"], c["n"], c["h_liq"], sig, err, kink_tension(a, rho_l - rho_v, H, dim)))
+    rows.sort()
+    lines = [
+        f"T_c = {T_c:.6f}; sigma = (L/2)(Pi_xx - Pi_yy), mean ± standard error over the outputs",
+        "",
+        "| T0 | 1 - T0/T_c | N | h_liq | sigma | kink (a/2) Δrho² <|x|>_W H | sigma / kink |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for T, n, h, sig, err, kink in rows:
+        lines.append(
+            f"| {T:.3f} | {1 - T / T_c:.4f} | {n} | {h:.4f} | {sig:.5f} ± {err:.5f} | "
+            f"{kink:.5f} | {sig / kink:.3f} |"
+        )
+    T, sig, err = (np.array([r[i] for r in rows]) for i in (0, 3, 4))
+    w = (sig / np.maximum(err, 1e-3 * sig)) ** 2  # 1 / variance of log sigma
+    for label, keep in (("all", slice(None)), ("three nearest T_c", slice(-3, None))):
+        if len(T[keep]) >= 2:
+            fit = tension_exponent(T[keep], sig[keep], T_c, weights=w[keep])
+            lines.append(
+                f"\nfit ({label}): sigma = {fit.amplitude:.4f} (1 - T/T_c)^mu, "
+                f"mu = {fit.exponent:.3f} ± {fit.exponent_err:.3f}"
+            )
+    print("\n".join(lines))
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--case", help="'slab' or a droplet radius R")
@@ -188,11 +237,20 @@ def main(argv=None):
     ap.add_argument("--t-end", type=float, default=2.0)
     ap.add_argument("--t-avg", type=float, default=1.0)
     ap.add_argument("--out-every", type=float, default=0.05)
+    ap.add_argument(
+        "--mass-T0", type=float, default=None, help="T0 whose reference droplet sets the mass"
+    )
+    ap.add_argument(
+        "--slab-fraction", type=float, default=None, help="liquid fraction (sets --slab-rho0)"
+    )
+    ap.add_argument("--tension-fit", nargs="+", metavar="DIR", help="sigma(T) over run dirs")
     args = ap.parse_args(argv)
     if args.case:
         run_case(args.case, args)
     if args.report:
         report(args)
+    if args.tension_fit:
+        tension_fit(args.tension_fit)
 
 
 if __name__ == "__main__":

@@ -2,9 +2,19 @@
 
 import os
 
-import jax
-import numpy as np
-import pytest
+# Most of the suite's time is XLA compiling small programs that then run for milliseconds, so
+# LLVM's optimisation passes are skipped (set before JAX loads; a flag already given wins).
+# The arithmetic is IEEE either way (no fast-math at any level): the tests' tolerances hold,
+# and two runs compared bitwise are compiled alike. Measured on test_gradients.py and
+# test_cohesion.py on 2 cores, cold cache: 163 s at the default level, 120 s without.
+_FLAG = "--xla_backend_optimization_level"
+_USER_XLA_FLAGS = os.environ.get("XLA_FLAGS")
+if _FLAG not in os.environ.get("XLA_FLAGS", ""):
+    os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} {_FLAG}=0".strip()
+
+import jax  # noqa: E402 (after XLA_FLAGS)
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 jax.config.update("jax_platforms", "cpu")
@@ -23,6 +33,17 @@ def pytest_configure(config):
     if not os.environ.get("JAX_COMPILATION_CACHE_DIR"):
         jax.config.update("jax_compilation_cache_dir", str(config.cache.mkdir("xla")))
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.2)
+
+
+@pytest.fixture(autouse=True)
+def _user_flags_in_user_runs(request, monkeypatch):
+    """The notebooks and the README's examples (marked ``notebooks``) run as a user runs
+    them: in processes of their own, at XLA's default optimisation level."""
+    if request.node.get_closest_marker("notebooks"):
+        if _USER_XLA_FLAGS is None:
+            monkeypatch.delenv("XLA_FLAGS", raising=False)
+        else:
+            monkeypatch.setenv("XLA_FLAGS", _USER_XLA_FLAGS)
 
 
 @pytest.fixture

@@ -12,6 +12,8 @@ import jaxsph
 from jaxsph import scenes
 from jaxsph.analysis.surface import (
     equimolar_radius,
+    kernel_first_moment,
+    kink_tension,
     laplace_fit,
     laplace_pressure,
     mechanical_tension,
@@ -22,6 +24,7 @@ from jaxsph.analysis.surface import (
     pressure_tensor,
     rayleigh_lamb_omega,
     stress_profile,
+    tension_exponent,
 )
 from jaxsph.analysis.thermo import binodal
 from jaxsph.config import Config
@@ -128,6 +131,43 @@ def test_laplace_fit_recovers_sigma(dim):
         x = (dim - 1) / R
         s2 = np.sum((dP - fit.sigma * x) ** 2) / (len(R) - 1)
         assert fit.sigma_err == pytest.approx(math.sqrt(s2 / np.sum(x * x)), rel=1e-10)
+
+
+def test_tension_exponent_recovers_a_power_law():
+    """Exact A (1 - T/T_c)^mu data give mu and A to rounding; with 2 % log-normal noise the
+    exponent lies within 4 of its standard errors (seeded)."""
+    T_c, mu, A = 32.0 / 27.0, 1.5, 0.042
+    T = np.array([0.6, 0.7, 0.8, 0.9, 1.0, 1.05])
+    sigma = A * (1.0 - T / T_c) ** mu
+    fit = tension_exponent(T, sigma, T_c)
+    assert fit.exponent == pytest.approx(mu, rel=1e-12)
+    assert fit.amplitude == pytest.approx(A, rel=1e-12)
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        noisy = tension_exponent(T, sigma * np.exp(rng.normal(0.0, 0.02, T.shape)), T_c)
+        assert abs(noisy.exponent - mu) < 4 * noisy.exponent_err
+    with pytest.raises(ValueError, match="below T_c"):
+        tension_exponent([0.8, 1.2], [1.0, 0.5], T_c)
+
+
+@pytest.mark.parametrize("dim", [1, 2, 3])
+def test_kernel_first_moment_against_a_cartesian_quadrature(dim):
+    """<|x_1|>_W of the Wendland C4 kernel from its radial integral equals a midpoint sum of
+    |x_1| W(|x|, 1) over a Cartesian grid of the unit cube [-1, 1]^d (the grid's error at
+    this spacing is below 1e-3 relative; the radial quadrature's is 1e-10). The kink tension
+    is linear in H and quadratic in the density step."""
+    from jaxsph.physics.kernel import w
+
+    k = {1: 20000, 2: 1200, 3: 160}[dim]
+    x = (np.arange(k) + 0.5) / k * 2.0 - 1.0
+    grid = np.meshgrid(*[x] * dim, indexing="ij")
+    r = np.sqrt(sum(g * g for g in grid))
+    moment = (
+        float(np.sum(np.abs(grid[0]) * np.asarray(w(jnp.asarray(r), 1.0, dim)))) * (2 / k) ** dim
+    )
+    assert kernel_first_moment(dim) == pytest.approx(moment, rel=1e-3)
+    s1 = kink_tension(2.0, 1.4, 0.04, dim)
+    assert kink_tension(2.0, 2.8, 0.08, dim) == pytest.approx(8.0 * s1, rel=1e-14)
 
 
 @pytest.mark.parametrize("dim", [2, 3])

@@ -279,6 +279,57 @@ def laplace_fit(R, delta_P, dim, *, offset=False, weights=None):
     return LaplaceFit(float(coef[0]), float(err[0]), c, c_err)
 
 
+class TensionExponent(NamedTuple):
+    """sigma = amplitude (1 - T / T_c)^exponent, least squares in logs (± from the scatter)."""
+
+    exponent: float
+    exponent_err: float
+    amplitude: float
+    amplitude_err: float
+
+
+def tension_exponent(T, sigma, T_c, *, weights=None):
+    """Fit sigma(T) = A (1 - T/T_c)^mu over temperatures ``T`` below ``T_c`` (mean field: mu
+    = 3/2 near T_c; a kernel-wide interface, sigma ∝ Δrho², gives mu = 1, see
+    :func:`kink_tension`). ``weights``: 1 / variance of log sigma per point."""
+    t = 1.0 - np.asarray(T, dtype=np.float64) / T_c
+    y = np.log(np.asarray(sigma, dtype=np.float64))
+    if np.any(t <= 0.0):
+        raise ValueError(f"every T must lie below T_c = {T_c}")
+    X = np.stack([np.log(t), np.ones_like(t)], 1)
+    w = np.ones_like(t) if weights is None else np.asarray(weights, dtype=np.float64)
+    sw = np.sqrt(w)
+    coef, *_ = np.linalg.lstsq(X * sw[:, None], y * sw, rcond=None)
+    err = np.full(2, math.nan)
+    if len(t) > 2:
+        resid = (y - X @ coef) * sw
+        cov = np.linalg.inv((X * w[:, None]).T @ X) * (resid @ resid / (len(t) - 2))
+        err = np.sqrt(np.diag(cov))
+    A = math.exp(coef[1])
+    return TensionExponent(float(coef[0]), float(err[0]), A, A * float(err[1]))
+
+
+def kernel_first_moment(dim: int) -> float:
+    """<|x_1|>_W / H = ∫ |x_1| W(r, 1) d^d x of the Wendland C4 kernel (support 1): the mean
+    distance from a plane of the kernel's weight (1D 0.208, 2D 0.185, 3D 0.182)."""
+    from scipy.integrate import quad
+
+    from jaxsph.physics.kernel import SIGMA, _w
+
+    radial = quad(lambda r: r**dim * float(_w(r, dim)), 0.0, 1.0)[0]
+    angular = {1: 2.0, 2: 4.0, 3: 2.0 * math.pi}[dim]  # ∫ |cos θ| over the unit sphere
+    return SIGMA[dim] * angular * radial
+
+
+def kink_tension(a, delta_rho, H, dim):
+    """The surface tension of a sharp step of height ``delta_rho`` in a fluid whose cohesive
+    energy is -a sum_i m_i rho_bar_i, rho_bar smoothed over the support ``H`` (the cohesion
+    option, H = cohesion_range h): sigma = (a / 2) Δrho² <|x_1|>_W H. An interface spread over
+    about H has less; the estimate is proportional to H, so a measured sigma that scales with
+    h at fixed cohesion_range is a kernel-scale property of the model."""
+    return 0.5 * a * delta_rho**2 * kernel_first_moment(dim) * H
+
+
 # ---------------------------------------------------------------------------------------------
 # Droplet oscillation and coalescence
 
