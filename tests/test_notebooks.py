@@ -35,18 +35,20 @@ CHECKS = {
         assert T0 == 0.8 and abs(T_c - 32.0 / 27.0) < 1e-15, (T0, T_c)
         assert sp_lo < rho0 < sp_hi, (sp_lo, rho0, sp_hi)  # the start is inside the spinodal
         # the fluid demixed, with at least 0.2 time units of the run left after t_D (measured
-        # t_D = 1.1 at the ci size, to t = 1.6; 0.3 at the full size, to t = 10)
+        # t_D = 1.07 at the ci size, run to t = 1.6; docs/accuracy.md gives 0.3 for the full
+        # size, run to t = 10)
         assert np.isfinite(t_D) and t_D < T_END - 0.2, (t_D, T_END)
         assert series["n_liq"][-1] > 0 and series["n_vap"][-1] > 0
         # the liquid has left the spinodal region towards the binodal liquid branch (1.457 at
         # T0 = 0.8): its median density is above the spinodal's high density 1.175
         assert series["rho_med_liq"][-1] > sp_hi, (series["rho_med_liq"][-1], sp_hi)
         # the scaling thermostat (paper Eq. 14) sets the mean T to T0 after every step: only
-        # float64 rounding is left (measured below 1e-15 relative)
+        # float64 rounding is left (measured 7e-16 relative)
         assert np.max(np.abs(series["T_mean"] / T0 - 1.0)) < 1e-12, series["T_mean"]
         # momentum: every pair term is antisymmetric (docs/equations.md §4), so sum m v stays
-        # zero to rounding; 1e-10 of sum |m v| leaves 1e5 times the float64 rounding of a sum
-        # of a few thousand terms (measured 1e-15)
+        # zero to rounding: 1e-10 of sum |m v| is far above the rounding of a sum of a few
+        # hundred terms (~ N x 1e-16 = 4e-14; measured 2e-16) and far below a real momentum
+        # source (one unbalanced pair term)
         moving = series["momentum_scale"] > 0
         ratio = series["momentum"][moving] / series["momentum_scale"][moving]
         assert np.max(ratio) < 1e-10, np.max(ratio)
