@@ -35,12 +35,13 @@ CHECKS = {
         assert T0 == 0.8 and abs(T_c - 32.0 / 27.0) < 1e-15, (T0, T_c)
         assert sp_lo < rho0 < sp_hi, (sp_lo, rho0, sp_hi)  # the start is inside the spinodal
         # the fluid demixed, with at least 0.2 time units of the run left after t_D (measured
-        # t_D = 1.07 at the ci size, run to t = 1.6; docs/accuracy.md gives 0.3 for the full
+        # t_D = 1.61 at the ci size, run to t = 2.2; docs/accuracy.md gives 0.3 for the full
         # size, run to t = 10)
         assert np.isfinite(t_D) and t_D < T_END - 0.2, (t_D, T_END)
         assert series["n_liq"][-1] > 0 and series["n_vap"][-1] > 0
         # the liquid has left the spinodal region towards the binodal liquid branch (1.457 at
-        # T0 = 0.8): its median density is above the spinodal's high density 1.175
+        # T0 = 0.8): its median density is above the spinodal's high density 1.175 (measured
+        # 1.26 at the end of the ci run)
         assert series["rho_med_liq"][-1] > sp_hi, (series["rho_med_liq"][-1], sp_hi)
         # the scaling thermostat (paper Eq. 14) sets the mean T to T0 after every step: only
         # float64 rounding is left (measured 7e-16 relative)
@@ -176,12 +177,12 @@ CHECKS = {
         assert diff <= 1e-12 * np.max(np.asarray(final.state.rho)), diff
         # reverse mode against central differences at a relative step of 1e-5: truncation
         # O(eps^2) ~ 1e-10 and rounding ~ 1e-16 / 1e-5 / |d log obs / d log p| ~ 1e-10 at the
-        # checked segment; measured 3e-9 to 2.5e-8. 1e-6 is 40 times the largest measured
-        # (the old notebook asked 1e-4).
-        assert len(fd_rel) == 4 and max(fd_rel.values()) < 1e-6, fd_rel
+        # checked segment; measured 1.3e-9 to 2.2e-7. 1e-5 leaves 45 times the largest
+        # measured for another machine's rounding (the old notebook asked 1e-4).
+        assert len(fd_rel) == 4 and max(fd_rel.values()) < 1e-5, fd_rel
         # the gradient horizon: every relative sensitivity is larger after the last segment
-        # than after the first, and those of var(rho) by more than 10 times (measured: 2900
-        # and 44 times for kappa and alpha; E_kin 140 and 2.8 times)
+        # than after the first, and those of var(rho) by more than 10 times (measured: 12000
+        # and 140 times for kappa and alpha; E_kin 170 and 3.2 times)
         for rel in (rel_k, rel_a):
             assert np.all(rel[-1] > rel[0]), rel
             assert rel[-1, 0] > 10 * rel[0, 0], rel[:, 0]
