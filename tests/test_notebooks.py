@@ -216,6 +216,7 @@ def test_notebook_executes(path, tmp_path, monkeypatch):
 
     monkeypatch.setenv("JAXSPH_NOTEBOOK_SIZE", os.environ.get("JAXSPH_NOTEBOOK_SIZE", "ci"))
     monkeypatch.setenv("MPLBACKEND", "Agg")
+    monkeypatch.delenv("JAXSPH_ACCURACY_JSON", raising=False)  # 06 checks its own grid
     nb = nbformat.read(path, as_version=4)
     for cell in nb.cells:  # outputs are not committed; make sure a stray one is not a pass
         assert cell.get("outputs", []) == [], f"{path.name}: committed outputs"
