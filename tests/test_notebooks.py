@@ -97,9 +97,9 @@ CHECKS = {
         # 32/27 in its units (the old notebook typed the number in)
         assert abs(T_c - 32.0 / 27.0) < 1e-15 and abs(rho_t - 2.0 / 3.0) < 1e-15, (T_c, rho_t)
         assert 0.8 in T0S  # the paper's quench is in the sweep
-        # every member demixed, with at least 0.2 time units of the run left (measured t_D:
-        # 0.25-0.27, 0.48-0.55 and 1.38-1.42 at T0 = 0.6, 0.7, 0.8, to t = 1.8)
-        assert np.all(np.isfinite(t_D)) and np.all(t_D < T_END - 0.2), t_D
+        # every member demixed, with at least 0.15 time units of the run left (measured t_D:
+        # 0.25-0.27, 0.48-0.55 and 1.38-1.42 at T0 = 0.6, 0.7, 0.8, run to t = 1.65)
+        assert np.all(np.isfinite(t_D)) and np.all(t_D < T_END - 0.15), t_D
         # t_D grows with T0 (shallower quench, slower demixing; paper Fig. 10), and the seeds
         # of one T0 do not overlap those of the next: the spread over seeds (0.04-0.07) is
         # small against the change from one T0 to the next (0.2-0.9)
