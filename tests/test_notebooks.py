@@ -22,8 +22,9 @@ import pytest
 NOTEBOOKS = sorted((Path(__file__).resolve().parents[1] / "notebooks").glob("*.ipynb"))
 CELL_TIMEOUT = int(os.environ.get("JAXSPH_NOTEBOOK_CELL_TIMEOUT", "600"))
 
-#: The checks of each notebook (its stem -> Python source run after its last cell). Sizes are
-#: the ``ci`` ones unless a check reads ``SIZE``; every tolerance says why it is what it is.
+#: The checks of each notebook (its stem -> Python source run after its last cell). Every
+#: tolerance says why it is what it is; the measured values quoted are those of the ``ci`` size
+#: (CI's), and a few bounds are meant for it (at the ``full`` size some need not hold).
 CHECKS = {
     "01_quickstart": """
         # the run is finite everywhere it is defined (xi is NaN only while a phase is empty)
@@ -76,6 +77,29 @@ CHECKS = {
         # with it: the scaling thermostat (paper Eq. 14) sets the mean T to T0 = 0.9 at every
         # step, to rounding (measured 6e-16)
         assert on["T0"] == 0.9 and abs(on["mean_T"] - on["T0"]) < 1e-12, on
+    """,
+    "03_sensitivity": """
+        # the run behind the derivatives completed: every step, no failure, no list overflow
+        for c in (final, final_ad):
+            assert bool(jaxsph.healthy(c)) and int(c.state.step) == N_SEG * SEG, c.status
+        assert float(p0.T0) == 0.8  # the paper's quench
+        assert np.all(np.isfinite(obs)) and np.all(np.isfinite(d_kappa))
+        assert np.all(np.isfinite(d_alpha))
+        # the forward pass inside jacrev is the same run as the jitted forward (the
+        # checkpointed rollout is bitwise the plain one, docs/gradients.md; measured 0.0)
+        diff = np.max(np.abs(np.asarray(final.state.rho) - np.asarray(final_ad.state.rho)))
+        assert diff <= 1e-12 * np.max(np.asarray(final.state.rho)), diff
+        # reverse mode against central differences at a relative step of 1e-5: truncation
+        # O(eps^2) ~ 1e-10 and rounding ~ 1e-16 / 1e-5 / |d log obs / d log p| ~ 1e-10 at the
+        # checked segment; measured 1.3e-9 to 2.2e-7. 1e-5 leaves 45 times the largest
+        # measured for another machine's rounding (the old notebook asked 1e-4).
+        assert len(fd_rel) == 4 and max(fd_rel.values()) < 1e-5, fd_rel
+        # the gradient horizon: every relative sensitivity is larger after the last segment
+        # than after the first, and those of var(rho) by more than 10 times (measured: 12000
+        # and 140 times for kappa and alpha; E_kin 170 and 3.2 times)
+        for rel in (rel_k, rel_a):
+            assert np.all(rel[-1] > rel[0]), rel
+            assert rel[-1, 0] > 10 * rel[0, 0], rel[:, 0]
     """,
     "04_fitting": """
         # the measurement is the model's own output at kappa = 0.01 (a twin experiment), so
@@ -163,29 +187,6 @@ CHECKS = {
         # reverse mode through the quench schedule equals the exact derivative
         # dT/dtau_q = -(T0 - T_s) t / tau_q^2 to rounding (measured 7e-16; the old check 1e-9)
         assert abs(grad / analytic - 1.0) < 1e-12, (grad, analytic)
-    """,
-    "03_sensitivity": """
-        # the run behind the derivatives completed: every step, no failure, no list overflow
-        for c in (final, final_ad):
-            assert bool(jaxsph.healthy(c)) and int(c.state.step) == N_SEG * SEG, c.status
-        assert float(p0.T0) == 0.8  # the paper's quench
-        assert np.all(np.isfinite(obs)) and np.all(np.isfinite(d_kappa))
-        assert np.all(np.isfinite(d_alpha))
-        # the forward pass inside jacrev is the same run as the jitted forward (the
-        # checkpointed rollout is bitwise the plain one, docs/gradients.md; measured 0.0)
-        diff = np.max(np.abs(np.asarray(final.state.rho) - np.asarray(final_ad.state.rho)))
-        assert diff <= 1e-12 * np.max(np.asarray(final.state.rho)), diff
-        # reverse mode against central differences at a relative step of 1e-5: truncation
-        # O(eps^2) ~ 1e-10 and rounding ~ 1e-16 / 1e-5 / |d log obs / d log p| ~ 1e-10 at the
-        # checked segment; measured 1.3e-9 to 2.2e-7. 1e-5 leaves 45 times the largest
-        # measured for another machine's rounding (the old notebook asked 1e-4).
-        assert len(fd_rel) == 4 and max(fd_rel.values()) < 1e-5, fd_rel
-        # the gradient horizon: every relative sensitivity is larger after the last segment
-        # than after the first, and those of var(rho) by more than 10 times (measured: 12000
-        # and 140 times for kappa and alpha; E_kin 170 and 3.2 times)
-        for rel in (rel_k, rel_a):
-            assert np.all(rel[-1] > rel[0]), rel
-            assert rel[-1, 0] > 10 * rel[0, 0], rel[:, 0]
     """,
 }
 
