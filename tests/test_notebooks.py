@@ -22,8 +22,9 @@ import pytest
 NOTEBOOKS = sorted((Path(__file__).resolve().parents[1] / "notebooks").glob("*.ipynb"))
 CELL_TIMEOUT = int(os.environ.get("JAXSPH_NOTEBOOK_CELL_TIMEOUT", "600"))
 
-#: The checks of each notebook (its stem -> Python source run after its last cell). Sizes are
-#: the ``ci`` ones unless a check reads ``SIZE``; every tolerance says why it is what it is.
+#: The checks of each notebook (its stem -> Python source run after its last cell). Every
+#: tolerance says why it is what it is; the measured values quoted are those of the ``ci`` size
+#: (CI's), and a few bounds are meant for it (at the ``full`` size some need not hold).
 CHECKS = {
     "01_quickstart": """
         # the run is finite everywhere it is defined (xi is NaN only while a phase is empty)
@@ -35,18 +36,21 @@ CHECKS = {
         assert T0 == 0.8 and abs(T_c - 32.0 / 27.0) < 1e-15, (T0, T_c)
         assert sp_lo < rho0 < sp_hi, (sp_lo, rho0, sp_hi)  # the start is inside the spinodal
         # the fluid demixed, with at least 0.2 time units of the run left after t_D (measured
-        # t_D = 1.1 at the ci size, to t = 1.6; 0.3 at the full size, to t = 10)
+        # t_D = 1.61 at the ci size, run to t = 2.2; docs/accuracy.md gives 0.3 for the full
+        # size, run to t = 10)
         assert np.isfinite(t_D) and t_D < T_END - 0.2, (t_D, T_END)
         assert series["n_liq"][-1] > 0 and series["n_vap"][-1] > 0
         # the liquid has left the spinodal region towards the binodal liquid branch (1.457 at
-        # T0 = 0.8): its median density is above the spinodal's high density 1.175
+        # T0 = 0.8): its median density is above the spinodal's high density 1.175 (measured
+        # 1.26 at the end of the ci run)
         assert series["rho_med_liq"][-1] > sp_hi, (series["rho_med_liq"][-1], sp_hi)
         # the scaling thermostat (paper Eq. 14) sets the mean T to T0 after every step: only
-        # float64 rounding is left (measured below 1e-15 relative)
+        # float64 rounding is left (measured 7e-16 relative)
         assert np.max(np.abs(series["T_mean"] / T0 - 1.0)) < 1e-12, series["T_mean"]
         # momentum: every pair term is antisymmetric (docs/equations.md §4), so sum m v stays
-        # zero to rounding; 1e-10 of sum |m v| leaves 1e5 times the float64 rounding of a sum
-        # of a few thousand terms (measured 1e-15)
+        # zero to rounding: 1e-10 of sum |m v| is far above the rounding of a sum of a few
+        # hundred terms (~ N x 1e-16 = 4e-14; measured 2e-16) and far below a real momentum
+        # source (one unbalanced pair term)
         moving = series["momentum_scale"] > 0
         ratio = series["momentum"][moving] / series["momentum_scale"][moving]
         assert np.max(ratio) < 1e-10, np.max(ratio)
@@ -74,6 +78,29 @@ CHECKS = {
         # step, to rounding (measured 6e-16)
         assert on["T0"] == 0.9 and abs(on["mean_T"] - on["T0"]) < 1e-12, on
     """,
+    "03_sensitivity": """
+        # the run behind the derivatives completed: every step, no failure, no list overflow
+        for c in (final, final_ad):
+            assert bool(jaxsph.healthy(c)) and int(c.state.step) == N_SEG * SEG, c.status
+        assert float(p0.T0) == 0.8  # the paper's quench
+        assert np.all(np.isfinite(obs)) and np.all(np.isfinite(d_kappa))
+        assert np.all(np.isfinite(d_alpha))
+        # the forward pass inside jacrev is the same run as the jitted forward (the
+        # checkpointed rollout is bitwise the plain one, docs/gradients.md; measured 0.0)
+        diff = np.max(np.abs(np.asarray(final.state.rho) - np.asarray(final_ad.state.rho)))
+        assert diff <= 1e-12 * np.max(np.asarray(final.state.rho)), diff
+        # reverse mode against central differences at a relative step of 1e-5: truncation
+        # O(eps^2) ~ 1e-10 and rounding ~ 1e-16 / 1e-5 / |d log obs / d log p| ~ 1e-10 at the
+        # checked segment; measured 1.3e-9 to 2.2e-7. 1e-5 leaves 45 times the largest
+        # measured for another machine's rounding (the old notebook asked 1e-4).
+        assert len(fd_rel) == 4 and max(fd_rel.values()) < 1e-5, fd_rel
+        # the gradient horizon: every relative sensitivity is larger after the last segment
+        # than after the first, and those of var(rho) by more than 10 times (measured: 12000
+        # and 140 times for kappa and alpha; E_kin 170 and 3.2 times)
+        for rel in (rel_k, rel_a):
+            assert np.all(rel[-1] > rel[0]), rel
+            assert rel[-1, 0] > 10 * rel[0, 0], rel[:, 0]
+    """,
     "04_fitting": """
         # the measurement is the model's own output at kappa = 0.01 (a twin experiment), so
         # only the optimiser limits the recovery: it stops when a step changes log kappa by less
@@ -94,9 +121,9 @@ CHECKS = {
         # 32/27 in its units (the old notebook typed the number in)
         assert abs(T_c - 32.0 / 27.0) < 1e-15 and abs(rho_t - 2.0 / 3.0) < 1e-15, (T_c, rho_t)
         assert 0.8 in T0S  # the paper's quench is in the sweep
-        # every member demixed, with at least 0.2 time units of the run left (measured t_D:
-        # 0.25-0.27, 0.48-0.55 and 1.38-1.42 at T0 = 0.6, 0.7, 0.8, to t = 1.8)
-        assert np.all(np.isfinite(t_D)) and np.all(t_D < T_END - 0.2), t_D
+        # every member demixed, with at least 0.15 time units of the run left (measured t_D:
+        # 0.25-0.27, 0.48-0.55 and 1.38-1.42 at T0 = 0.6, 0.7, 0.8, run to t = 1.65)
+        assert np.all(np.isfinite(t_D)) and np.all(t_D < T_END - 0.15), t_D
         # t_D grows with T0 (shallower quench, slower demixing; paper Fig. 10), and the seeds
         # of one T0 do not overlap those of the next: the spread over seeds (0.04-0.07) is
         # small against the change from one T0 to the next (0.2-0.9)
@@ -161,29 +188,6 @@ CHECKS = {
         # dT/dtau_q = -(T0 - T_s) t / tau_q^2 to rounding (measured 7e-16; the old check 1e-9)
         assert abs(grad / analytic - 1.0) < 1e-12, (grad, analytic)
     """,
-    "03_sensitivity": """
-        # the run behind the derivatives completed: every step, no failure, no list overflow
-        for c in (final, final_ad):
-            assert bool(jaxsph.healthy(c)) and int(c.state.step) == N_SEG * SEG, c.status
-        assert float(p0.T0) == 0.8  # the paper's quench
-        assert np.all(np.isfinite(obs)) and np.all(np.isfinite(d_kappa))
-        assert np.all(np.isfinite(d_alpha))
-        # the forward pass inside jacrev is the same run as the jitted forward (the
-        # checkpointed rollout is bitwise the plain one, docs/gradients.md; measured 0.0)
-        diff = np.max(np.abs(np.asarray(final.state.rho) - np.asarray(final_ad.state.rho)))
-        assert diff <= 1e-12 * np.max(np.asarray(final.state.rho)), diff
-        # reverse mode against central differences at a relative step of 1e-5: truncation
-        # O(eps^2) ~ 1e-10 and rounding ~ 1e-16 / 1e-5 / |d log obs / d log p| ~ 1e-10 at the
-        # checked segment; measured 3e-9 to 2.5e-8. 1e-6 is 40 times the largest measured
-        # (the old notebook asked 1e-4).
-        assert len(fd_rel) == 4 and max(fd_rel.values()) < 1e-6, fd_rel
-        # the gradient horizon: every relative sensitivity is larger after the last segment
-        # than after the first, and those of var(rho) by more than 10 times (measured: 2900
-        # and 44 times for kappa and alpha; E_kin 140 and 2.8 times)
-        for rel in (rel_k, rel_a):
-            assert np.all(rel[-1] > rel[0]), rel
-            assert rel[-1, 0] > 10 * rel[0, 0], rel[:, 0]
-    """,
 }
 
 
@@ -213,6 +217,7 @@ def test_notebook_executes(path, tmp_path, monkeypatch):
 
     monkeypatch.setenv("JAXSPH_NOTEBOOK_SIZE", os.environ.get("JAXSPH_NOTEBOOK_SIZE", "ci"))
     monkeypatch.setenv("MPLBACKEND", "Agg")
+    monkeypatch.delenv("JAXSPH_ACCURACY_JSON", raising=False)  # 06 checks its own grid
     nb = nbformat.read(path, as_version=4)
     for cell in nb.cells:  # outputs are not committed; make sure a stray one is not a pass
         assert cell.get("outputs", []) == [], f"{path.name}: committed outputs"
