@@ -69,6 +69,7 @@ def run_case(case, args):
         "n_ngb": args.n_ngb,
         "t_end": args.t_end,
         "out_every": args.out_every,
+        "jitter": args.jitter,
     }
     if case == "slab":
         scene = scenes.get_scene("slab")
@@ -243,6 +244,7 @@ def main(argv=None):
     ap.add_argument(
         "--slab-fraction", type=float, default=None, help="liquid fraction (sets --slab-rho0)"
     )
+    ap.add_argument("--jitter", type=float, default=0.1, help="lattice noise of the start")
     ap.add_argument("--tension-fit", nargs="+", metavar="DIR", help="sigma(T) over run dirs")
     args = ap.parse_args(argv)
     if args.case:

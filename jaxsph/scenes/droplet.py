@@ -30,6 +30,7 @@ import numpy as np
 
 from jaxsph.config import ConfigError
 from jaxsph.physics.kernel import volume_factor
+from jaxsph.scenes.lattice import displace
 from jaxsph.scenes.registry import Scene, SceneSetup, register, scene_start, split
 from jaxsph.scenes.slab import binodal_where_zero
 
@@ -128,13 +129,13 @@ def droplets(
     for c in centres:
         dx = np.mod(vap - c + 0.5 * box, box) - 0.5 * box
         keep &= np.sum(dx**2, axis=1) >= radius**2
-        pts = ball + rng.normal(0.0, jitter * step_l, ball.shape)
+        pts = displace(ball, jitter, step_l, rng)
         if stretch:
             pts = pts.copy()
             pts[:, 0] *= 1.0 + stretch
             pts[:, 1] /= 1.0 + stretch
         liquid.append(c + pts)
-    vap = vap[keep] + rng.normal(0.0, jitter * step_v, (int(np.sum(keep)), dim))
+    vap = displace(vap[keep], jitter, step_v, rng)
     liq = np.concatenate(liquid)
     pos = np.mod(np.concatenate([liq, vap]), box)
     return np.where(pos < box, pos, 0.0), float(mass), len(liq)

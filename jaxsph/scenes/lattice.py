@@ -1,21 +1,39 @@
-"""Regular lattices (optionally jittered): quick, deterministic initial conditions."""
+"""Regular lattices (optionally jittered): quick, deterministic initial conditions.
+
+The jitter is bounded: each coordinate moves by a uniform draw of standard deviation
+``jitter`` times the spacing (at most sqrt(3) jitter spacings). Two neighbours then stay at
+least (1 - 2 sqrt(3) jitter) spacings apart along each axis however many points there are, so
+the densest particle of a start does not grow with N. (Gaussian displacements, used before,
+put a few pairs of a million-particle liquid within a fifth of a spacing: their SPH density,
+30 % of which is a particle's own kernel at N_ngb = 30, then passed 1/b.)
+"""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+
+
+def displace(pts, jitter: float, spacing: float, rng):
+    """``pts`` moved by independent uniform displacements of standard deviation ``jitter``
+    ``spacing`` per coordinate (bounded by sqrt(3) jitter spacing; see the module note)."""
+    half = math.sqrt(3.0) * jitter * spacing
+    return pts + rng.uniform(-half, half, np.shape(pts))
 
 
 def lattice(n_side: int, dim: int, box: float = 1.0, jitter: float = 0.0, seed: int = 0):
     """``n_side**dim`` points of a cubic lattice in [0, box)^dim, cell-centred.
 
-    ``jitter`` is the standard deviation of a Gaussian displacement in units of the spacing.
+    ``jitter`` is the standard deviation of the bounded displacement (:func:`displace`) in
+    units of the spacing.
     """
     g = (np.arange(n_side) + 0.5) * (box / n_side)
     grids = np.meshgrid(*([g] * dim), indexing="ij")
     pos = np.stack([x.ravel() for x in grids], axis=1)
     if jitter:
         rng = np.random.default_rng(seed)
-        pos = pos + rng.normal(0.0, jitter * box / n_side, pos.shape)
+        pos = displace(pos, jitter, box / n_side, rng)
     return np.mod(pos, box)
 
 
@@ -62,7 +80,7 @@ def slab(
     ):
         step = (mass / rho) ** (1.0 / dim)
         pts = layer(x0, length, *layer_cells(length, rho, mass, dim, box), dim, box)
-        parts.append(pts + rng.normal(0.0, jitter * step, pts.shape))
+        parts.append(displace(pts, jitter, step, rng))
     return np.mod(np.concatenate(parts), box)
 
 
@@ -89,7 +107,7 @@ def coexisting_slab(
 
     so the liquid lattice has m N_l / (w box^(d-1)) = ``rho_liquid`` and the vapour
     ``rho_vapour`` to rounding error; the mean density m (N_l + N_v) / box^d is ``rho_mean``
-    within the cell rounding. Each point is displaced by a Gaussian of ``jitter`` times its
+    within the cell rounding. Each point is displaced (:func:`displace`) by ``jitter`` times its
     lattice spacing.
 
     **Returns:** (pos [N_l + N_v, d] in [0, box), mass per particle m, slab width w, N_l).
@@ -116,6 +134,6 @@ def coexisting_slab(
     ):
         pts = layer(x0, length, nx, ny, dim, box)
         spacing = (length / nx * (box / ny) ** (dim - 1)) ** (1.0 / dim)
-        parts.append(pts + rng.normal(0.0, jitter * spacing, pts.shape))
+        parts.append(displace(pts, jitter, spacing, rng))
     pos = np.mod(np.concatenate(parts), box)
     return np.where(pos < box, pos, 0.0), float(mass), float(width), int(n_l)
