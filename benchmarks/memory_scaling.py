@@ -31,7 +31,7 @@ CASE = r"""
 import json, resource, sys, time
 import jax, jax.numpy as jnp
 import jaxsph
-from jaxsph import memory
+from jaxsph.engine import memory
 
 def rss():
     with open("/proc/self/status") as fh:
@@ -52,7 +52,7 @@ if args["scene"] == "lattice":  # a jittered cubic lattice at rho0 = 0.5, T = 0.
     keys.pop("dtype", None)
     pos = lattice(round(n_req ** (1.0 / dim)), dim, jitter=0.1, seed=0)
     cfg = Config(dim=dim, T0=0.8, thermostat=True, **keys)
-    sim, carry = jaxsph.engine.simulation.setup(cfg, pos, 0.5 / len(pos), T=0.8, dtype=jnp.float32)
+    sim, carry = jaxsph.setup(cfg, pos, 0.5 / len(pos), T=0.8, dtype=jnp.float32)
 else:
     sim, carry = jaxsph.setup_scene(args["scene"], **args["keys"])
 jax.block_until_ready(carry)

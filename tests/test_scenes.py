@@ -250,7 +250,7 @@ def test_particle_mass_is_rho0_volume_over_n():
 
 
 def test_lattice_noise_is_bounded_whatever_the_size():
-    """The lattice starts' displacements (scenes.lattice.displace) have the stated standard
+    """The coexistence starts' displacements (scenes.lattice.displace) have the stated standard
     deviation, jitter spacings (to 1 % over 2e6 draws: the standard error is 0.05 %), and never
     exceed sqrt(3) jitter spacings, so the closest pair of a 1000 x 1000 lattice is as far
     apart as the worst case of any size allows: at least (1 - 2 sqrt(3) jitter) spacings
@@ -264,6 +264,6 @@ def test_lattice_noise_is_bounded_whatever_the_size():
     assert np.std(d) == pytest.approx(0.2, rel=1e-2)
     assert np.abs(d).max() <= np.sqrt(3.0) * 0.2
     n_side = 1000
-    pos = lattice(n_side, 2, jitter=0.1, seed=3)
+    pos = np.mod(displace(lattice(n_side, 2), 0.1, 1.0 / n_side, rng), 1.0)
     closest = cKDTree(pos, boxsize=1.0).query(pos, k=2)[0][:, 1].min() * n_side
     assert 1.0 - 2.0 * np.sqrt(3.0) * 0.1 <= closest < 0.8

@@ -15,7 +15,9 @@ def _step_jaxpr(cfg, **kw):
 
 def test_static_conduction_step_has_no_momentum_and_no_rebuild():
     cfg = Config(dim=2, n_ngb=20, fixed_particles=True, thermostat=False)
-    text = _step_jaxpr(cfg, rho0=1.5, T=0.9)
+    # the conduction scene's liquid (rho0 = 1.5, 3/4 of 1/b): little lattice noise, or some
+    # particles start above 1/b and set-up refuses the start
+    text = _step_jaxpr(cfg, rho0=1.5, T=0.9, jitter=0.05)
     assert "name=conduction_pass" in text
     for absent in ("name=hydro_pass", "name=rebuild", "name=solve_h", "name=apply_thermostat"):
         assert absent not in text, absent

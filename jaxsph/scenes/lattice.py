@@ -1,11 +1,13 @@
 """Regular lattices (optionally jittered): quick, deterministic initial conditions.
 
-The jitter is bounded: each coordinate moves by a uniform draw of standard deviation
-``jitter`` times the spacing (at most sqrt(3) jitter spacings). Two neighbours then stay at
-least (1 - 2 sqrt(3) jitter) spacings apart along each axis however many points there are, so
-the densest particle of a start does not grow with N. (Gaussian displacements, used before,
-put a few pairs of a million-particle liquid within a fifth of a spacing: their SPH density,
-30 % of which is a particle's own kernel at N_ngb = 30, then passed 1/b.)
+The liquid–vapour starts (:func:`slab`, :func:`coexisting_slab`, and the droplet scenes) jitter
+their lattices with bounded noise (:func:`displace`): each coordinate moves by a uniform draw
+of standard deviation ``jitter`` times the spacing, at most sqrt(3) jitter spacings. Two
+neighbours then stay at least (1 - 2 sqrt(3) jitter) spacings apart along each axis however
+many points there are, so the densest particle of a start does not grow with N. (Gaussian
+displacements, used there before, put a few pairs of a million-particle liquid within a fifth
+of a spacing: their SPH density, 30 % of which is a particle's own kernel at N_ngb = 30, then
+passed 1/b.) :func:`lattice` keeps Gaussian noise: it makes disordered test systems.
 """
 
 from __future__ import annotations
@@ -25,15 +27,15 @@ def displace(pts, jitter: float, spacing: float, rng):
 def lattice(n_side: int, dim: int, box: float = 1.0, jitter: float = 0.0, seed: int = 0):
     """``n_side**dim`` points of a cubic lattice in [0, box)^dim, cell-centred.
 
-    ``jitter`` is the standard deviation of the bounded displacement (:func:`displace`) in
-    units of the spacing.
+    ``jitter`` is the standard deviation of a Gaussian displacement in units of the spacing
+    (unbounded: for disordered test systems; the coexistence starts use :func:`displace`).
     """
     g = (np.arange(n_side) + 0.5) * (box / n_side)
     grids = np.meshgrid(*([g] * dim), indexing="ij")
     pos = np.stack([x.ravel() for x in grids], axis=1)
     if jitter:
         rng = np.random.default_rng(seed)
-        pos = displace(pos, jitter, box / n_side, rng)
+        pos = pos + rng.normal(0.0, jitter * box / n_side, pos.shape)
     return np.mod(pos, box)
 
 
