@@ -213,10 +213,13 @@ def tension_fit(dirs, a=2.0, b=0.5, k_B=1.0, dim=2):
             f"| {T:.3f} | {1 - T / T_c:.4f} | {n} | {h:.4f} | {sig:.5f} ± {err:.5f} | "
             f"{kink:.5f} | {sig / kink:.3f} |"
         )
-    T, sig, err = (np.array([r[i] for r in rows]) for i in (0, 3, 4))
+    T, h, sig, err = (np.array([r[i] for r in rows]) for i in (0, 2, 3, 4))
     w = (sig / np.maximum(err, 1e-3 * sig)) ** 2  # 1 / variance of log sigma
+    if len(set(T)) == 1 and len(T) >= 2:  # one temperature: sigma against the resolution
+        slope = np.polyfit(np.log(h), np.log(sig), 1, w=np.sqrt(w))[0]
+        lines.append(f"\nat T0 = {T[0]:g}: sigma ∝ h_liq^p, p = {slope:.3f} (weighted log fit)")
     for label, keep in (("all", slice(None)), ("three nearest T_c", slice(-3, None))):
-        if len(T[keep]) >= 2:
+        if len(set(T[keep])) >= 3:
             fit = tension_exponent(T[keep], sig[keep], T_c, weights=w[keep])
             lines.append(
                 f"\nfit ({label}): sigma = {fit.amplitude:.4f} (1 - T/T_c)^mu, "
