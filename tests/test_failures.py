@@ -104,24 +104,3 @@ def test_a_forced_step_overtaken_by_the_flow_stops_the_run_with_a_good_state(sys
     with pytest.raises(errors.SimulationError, match="fixed_dt") as e:
         jaxsph.advance(sim, carry, 1.0, steps_per_chunk=CHUNK)
     assert e.value.step == int(out.status.step)
-
-
-def test_a_start_denser_than_one_over_b_is_refused_in_one_line():
-    """A lattice at rho0 = 1.9 (1/b = 2) with one particle moved onto its neighbour's site:
-    the SPH density there passes 1/b (its own kernel and its neighbour's each give about
-    0.3 rho at N_ngb = 30), and set-up refuses the start, naming the particles, instead of
-    letting the first step stop. The same lattice without the moved particle sets up."""
-    from jaxsph.config import ConfigError
-    from jaxsph.scenes.lattice import lattice
-
-    cfg = Config(dim=2, n_ngb=30)
-    pos = lattice(20, 2)
-    sim, carry = jaxsph.setup(cfg, pos, 1.9 / len(pos), T=1.0)
-    assert float(jnp.max(carry.state.rho)) * cfg.b < 1.0
-    moved = pos.copy()
-    moved[21] = pos[22] + 1e-3 / 20
-    # the pair and the three lattice neighbours nearest it (at 1.9 the lattice is at 95 % of 1/b)
-    with pytest.raises(
-        ConfigError, match=r"reaches 1/b = 2 .* in 5 particles \(first 2, 21, 22, 23, 42;"
-    ):
-        jaxsph.setup(cfg, moved, 1.9 / len(pos), T=1.0)

@@ -12,7 +12,6 @@ import functools
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 
 from jaxsph.config import Config, ConfigError, Params, run_dtype
 from jaxsph.core.state import State
@@ -120,21 +119,6 @@ def _check_support(cfg: Config, h) -> None:
         )
 
 
-def _check_excluded_volume(rho, b: float) -> None:
-    """One-line ConfigError when a start's SPH density reaches 1/b somewhere: the van der
-    Waals pressure (Eq. 11) diverges there, and the first step would stop (``errors.DENSITY``)."""
-    rho = np.asarray(rho)
-    bad = np.flatnonzero(rho * b >= 1.0)
-    if bad.size:
-        first = ", ".join(str(int(i)) for i in bad[:5])
-        raise ConfigError(
-            f"invalid start: the SPH density reaches 1/b = {1.0 / b:g} (the van der Waals "
-            f"excluded volume) in {bad.size} particles (first {first}; rho up to "
-            f"{float(rho.max()):.4g}); start less dense, with less lattice noise (jitter), or "
-            "from positions without close pairs"
-        )
-
-
 def setup(cfg: Config, pos, mass, *, vel=None, u=None, T=None, ids=None, dtype=None, params=None):
     """Initial state, neighbours and a :class:`Simulation` for particles at ``pos``.
 
@@ -156,7 +140,6 @@ def setup(cfg: Config, pos, mass, *, vel=None, u=None, T=None, ids=None, dtype=N
     mass = jnp.broadcast_to(jnp.asarray(mass, dtype), (n,))
     spec, nbrs, dens = initial_density(cfg, pos, mass, params)
     _check_support(cfg, dens.h)
-    _check_excluded_volume(dens.rho, float(params.b))
     if u is None:
         if T is None:
             raise ConfigError("setup needs either u or T (scalar or one per particle)")
