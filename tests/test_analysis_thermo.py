@@ -10,6 +10,7 @@ from jaxsph.analysis import (
     conduction_profile,
     conduction_profile_fourier,
     critical_point,
+    curved_coexistence,
     gibbs,
     lever_rule,
     pressure,
@@ -120,6 +121,58 @@ def test_binodal_edge_cases():
     rho_v, rho_l, P = binodal(0.02)
     assert gibbs(rho_v, 0.02) - gibbs(rho_l, 0.02) == pytest.approx(0.0, abs=1e-12)
     assert pressure(rho_v, 0.02, 2.0, 0.5, 1.0) == pytest.approx(P, rel=1e-12)
+
+
+def _dP_drho(rho, T, a=2.0, b=0.5, k_B=1.0):
+    """(dP/drho)_T of Eq. 11, written out here (independent of the code under test)."""
+    return k_B * T / (1.0 - b * rho) ** 2 - 2.0 * a * rho
+
+
+def test_curved_coexistence_is_kelvins_law_to_first_order():
+    # Gibbs-Duhem at fixed T (dg = dP / rho) and P_l - P_v = dP give, to first order,
+    # P_v - P_sat = dP rho_v / (rho_l - rho_v), P_l - P_sat = dP rho_l / (rho_l - rho_v).
+    # The next order is relative O(dP / P) (6e-4 at dP = 1e-3, ten times less at 1e-4 on
+    # either side): the bounds 2e-3 resp. 2e-4 test both the law and its order.
+    T = 0.8
+    rho_v0, rho_l0, P_sat = binodal(T)
+    errors = []
+    for dP in (1e-3, 1e-4, -1e-4):
+        rho_v, rho_l, P_v, P_l = curved_coexistence(T, dP)
+        assert P_l - P_v == pytest.approx(dP, rel=1e-12)
+        assert pressure(rho_v, T, 2.0, 0.5, 1.0) == pytest.approx(P_v, rel=1e-12)
+        assert pressure(rho_l, T, 2.0, 0.5, 1.0) == pytest.approx(P_l, rel=1e-12)
+        lin_v = dP * rho_v0 / (rho_l0 - rho_v0)
+        lin_l = dP * rho_l0 / (rho_l0 - rho_v0)
+        errors.append(abs((P_v - P_sat) / lin_v - 1.0))
+        assert (P_l - P_sat) / lin_l == pytest.approx(1.0, abs=2e-3)
+        # the densities follow through the compressibility of each branch
+        dv = lin_v / _dP_drho(rho_v0, T)
+        assert (rho_v - rho_v0) / dv == pytest.approx(1.0, abs=3e-3 * abs(dP) / 1e-3)
+    assert errors[0] < 2e-3 and errors[1] < 2e-4 and errors[2] < 2e-4
+    # a droplet (dP > 0) supersaturates its vapour; a bubble (dP < 0) lowers it
+    assert curved_coexistence(T, 1e-4)[0] > rho_v0 > curved_coexistence(T, -1e-4)[0]
+
+
+def test_curved_coexistence_balances_gibbs_energy_by_quadrature():
+    # Equal g checked without the code's g: along an isotherm g(rho) - g(rho_sat) is the
+    # integral of (dP/drho) / rho from the binodal density, for each phase (quadrature to
+    # ~1e-12); a Laplace pressure of 0.08 is that of sigma = 0.008 on a 2D droplet of R = 0.1.
+    from scipy.integrate import quad
+
+    T = 0.8
+    rho_v0, rho_l0, _ = binodal(T)
+    rho_v, rho_l, _, _ = curved_coexistence(T, 0.08)
+    gv = quad(lambda r: _dP_drho(r, T) / r, rho_v0, rho_v, epsabs=1e-14)[0]
+    gl = quad(lambda r: _dP_drho(r, T) / r, rho_l0, rho_l, epsabs=1e-14)[0]
+    assert gv == pytest.approx(gl, abs=1e-11)
+    assert curved_coexistence(T, 0.0) == pytest.approx((rho_v0, rho_l0, *binodal(T)[2:] * 2))
+
+
+def test_curved_coexistence_refuses_past_the_spinodal():
+    with pytest.raises(ValueError, match="spinodal"):
+        curved_coexistence(0.8, 5.0)
+    with pytest.raises(ValueError, match="T_c"):
+        curved_coexistence(1.3, 0.01)
 
 
 def test_spinodal_roots():

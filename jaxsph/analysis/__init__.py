@@ -28,6 +28,7 @@ from jaxsph.analysis.thermo import binodal_curve as binodal_curve
 from jaxsph.analysis.thermo import conduction_profile as conduction_profile
 from jaxsph.analysis.thermo import conduction_profile_fourier as conduction_profile_fourier
 from jaxsph.analysis.thermo import critical_point as critical_point
+from jaxsph.analysis.thermo import curved_coexistence as curved_coexistence
 from jaxsph.analysis.thermo import gibbs as gibbs
 from jaxsph.analysis.thermo import lever_rule as lever_rule
 from jaxsph.analysis.thermo import pressure as pressure

@@ -26,6 +26,7 @@ __all__ = [
     "conduction_profile",
     "conduction_profile_fourier",
     "critical_point",
+    "curved_coexistence",
     "gibbs",
     "lever_rule",
     "pressure",
@@ -152,6 +153,67 @@ def binodal(T, a=2.0, b=0.5, k_B=1.0):
     if T_arr.ndim == 0:
         return tuple(float(v) for v in out)
     return out[..., 0], out[..., 1], out[..., 2]
+
+
+def curved_coexistence(T, delta_P, a=2.0, b=0.5, k_B=1.0):
+    """Coexistence across a curved interface (Kelvin): (rho_vap, rho_liq, P_vap, P_liq) with
+    equal specific Gibbs energy g (docs/equations.md §6) and P_liq - P_vap = ``delta_P``.
+
+    ``delta_P`` is the Laplace pressure of the interface, sigma (d - 1) / R for a liquid
+    droplet of radius R (> 0: both phases lie above the flat binodal, the vapour
+    supersaturated) and minus that for a vapour bubble (< 0: both below it); 0 gives
+    :func:`binodal`. The root is found in P_vap: along the isotherm dg = dP / rho, so
+    g_v - g_l rises monotonically with P_vap (slope 1/rho_v - 1/rho_l > 0) and is bracketed
+    between the vapour branch's lowest pressure and its spinodal. For a small ``delta_P`` the
+    vapour pressure rises by delta_P rho_v / (rho_l - rho_v) to first order.
+
+    **Arguments:** T scalar, 0 < T < T_c; ``delta_P`` scalar. **Returns:** floats. Raises
+    ValueError where no such pair exists (a droplet so small that its vapour would pass the
+    spinodal, or a bubble that would stretch the liquid past its spinodal).
+    """
+    T, delta_P = float(T), float(delta_P)
+    if delta_P == 0.0:
+        rho_v, rho_l, P = _binodal_scalar(T, a, b, k_B)
+        return rho_v, rho_l, P, P
+    T_c = critical_point(a, b, k_B)[0]
+    if not 0.0 < T < T_c:
+        raise ValueError(f"curved_coexistence: need 0 < T < T_c = {T_c:.6g}, got T={T}")
+    r_lo, r_hi = spinodal_densities(T, a, b, k_B)
+    rho_max = (1.0 - 1e-13) / b
+    P_top = pressure(r_lo, T, a, b, k_B)  # the vapour spinodal
+    P_floor = pressure(r_hi, T, a, b, k_B)  # the liquid spinodal (may be negative)
+    P_bot = max(P_floor - delta_P, 1e-250 * P_top)
+    if P_bot >= P_top:
+        raise ValueError(f"curved_coexistence: no coexistence at T={T}, delta_P={delta_P}")
+
+    def liquid(P_l):
+        scale = abs(P_l) + P_top
+        return brentq(
+            lambda r: (pressure(r, T, a, b, k_B) - P_l) / scale, r_hi, rho_max, xtol=1e-15
+        )
+
+    def vapour(P_v):  # the brackets of _binodal_scalar's vapour branch
+        rho_a = 0.5 * P_v * (1.0 - b * r_lo) / (k_B * T)
+        rho_b = 2.0 * P_v / (k_B * T)
+        rho_b = rho_b if rho_b <= min(0.5 * k_B * T / a, r_lo) else r_lo
+        return _density_at_pressure(P_v, T, rho_a, rho_b, a, b, k_B)
+
+    def dg(P_v):
+        rho_v = r_lo if P_v >= P_top else vapour(P_v)
+        P_l = P_v + delta_P
+        rho_l = r_hi if P_l <= P_floor else liquid(P_l)
+        return gibbs(rho_v, T, a, b, k_B) - gibbs(rho_l, T, a, b, k_B), rho_v, rho_l
+
+    lo, hi = dg(P_bot)[0], dg(P_top)[0]
+    if not lo < 0.0 < hi:
+        side = "vapour" if hi <= 0.0 else "liquid"
+        raise ValueError(
+            f"curved_coexistence: delta_P={delta_P} at T={T} would take the {side} past its "
+            "spinodal (a droplet or bubble too small)"
+        )
+    P_v = brentq(lambda P: dg(P)[0], P_bot, P_top, xtol=1e-300, rtol=1e-15)
+    _, rho_v, rho_l = dg(P_v)
+    return rho_v, rho_l, P_v, P_v + delta_P
 
 
 def _curve_temperatures(n, t_min, a, b, k_B):
