@@ -4,6 +4,8 @@ The configuration is a liquid slab (rho = 1.45) in its vapour (rho = 0.1) at T =
 coexistence: vapour particles next to the slab reach ~4x more neighbours than liquid ones.
 """
 
+import dataclasses
+
 import numpy as np
 import pytest
 from jax.tree_util import tree_leaves as leaves
@@ -63,6 +65,27 @@ def test_plan_headroom_in_counts_and_in_rows():
     assert _fits(layout, shifted)
     shifted[: spare + 1] = k_max  # ... one more spills into a narrower block, which overflows
     assert not _fits(layout, shifted)
+
+
+def test_row_quantum_splits_every_block_evenly_and_keeps_every_fit():
+    # A run sharded over D devices needs block row counts that D divides: the narrow blocks
+    # give their remainder rows to the next, wider block, so every rank keeps a width at least
+    # its own and any counts that fit the plain layout fit the rounded one.
+    rng = np.random.default_rng(2)
+    counts = np.sort(np.concatenate([rng.integers(30, 60, 1500), rng.integers(300, 900, 500)]))
+    k_max, blocks = plan_blocks(counts, 3, 1.15)
+    spec = NeighbourSpec(box=1.0, skin=0.01, margin=0.04, k_max=k_max, blocks=blocks)
+    plain = spec.layout(counts.size)
+    for d in (2, 4, 5, 8):
+        rounded = dataclasses.replace(spec, row_quantum=d).layout(counts.size)
+        assert [k for _, k in rounded] == [k for _, k in plain]
+        assert sum(r for r, _ in rounded) == counts.size
+        assert all(r % d == 0 for r, _ in rounded)  # 2000 is a multiple of each d
+        assert _fits(rounded, np.floor(counts * 1.15).astype(int))
+        width = np.repeat([k for _, k in plain], [r for r, _ in plain])
+        width_d = np.repeat([k for _, k in rounded], [r for r, _ in rounded])
+        assert np.all(width_d >= width) and np.sum(width_d - width) > 0
+    assert dataclasses.replace(spec, row_quantum=1).layout(counts.size) == plain
 
 
 @pytest.fixture(scope="module")

@@ -92,7 +92,10 @@ class NeighbourSpec:
     ``compact_skin``: the compact list's (<= ``skin``; None: ``skin``, one level, every
     compaction a rebuild; see the module docstring). ``grid``: the cell search's sizes
     (:class:`~jaxsph.neighbours.cell_search.Grid`; None until planned from the particles,
-    :func:`jaxsph.engine.sizing.initial_density`).
+    :func:`jaxsph.engine.sizing.initial_density`). ``row_quantum``: every block's row
+    count is a multiple of it (the narrow blocks give their remainder rows to the next, wider
+    block, which always holds them), so that a run sharded over that many devices splits
+    every block evenly (:func:`jaxsph.engine.simulation.shard`); 1: no rounding.
     """
 
     box: float
@@ -105,6 +108,7 @@ class NeighbourSpec:
     short_k_max: int = 8
     short_blocks: tuple[tuple[int, int], ...] = ()
     grid: Grid | None = None
+    row_quantum: int = 1
 
     def __post_init__(self):  # JSON gives lists; a static jit argument must be hashable
         for name in ("blocks", "short_blocks"):
@@ -162,11 +166,11 @@ class NeighbourSpec:
 
     def layout(self, n: int) -> tuple[tuple[int, int], ...]:
         """(rows, width) of every block for ``n`` particles, the widest last."""
-        return _layout(n, self.blocks, self.k_max)
+        return _layout(n, self.blocks, self.k_max, self.row_quantum)
 
     def short_layout(self, n: int) -> tuple[tuple[int, int], ...]:
         """The short list's (rows, width) per block (:attr:`split` specs only)."""
-        return _layout(n, self.short_blocks, self.short_k_max)
+        return _layout(n, self.short_blocks, self.short_k_max, self.row_quantum)
 
     def slots(self, n: int) -> int:
         """Listed pair slots sum_b N_b K_b (the cost of one pass)."""
@@ -184,7 +188,12 @@ class NeighbourSpec:
         )
 
 
-def _layout(n: int, blocks, k_max: int) -> tuple[tuple[int, int], ...]:
+def _layout(n: int, blocks, k_max: int, quantum: int = 1) -> tuple[tuple[int, int], ...]:
+    if quantum > 1:  # whole multiples of the quantum; the remainders move up a block
+        edges = np.cumsum([r for r, _ in blocks])
+        edges = (edges // quantum) * quantum
+        rows = np.diff(np.concatenate([[0], edges]))
+        blocks = tuple((int(r), k) for r, (_, k) in zip(rows, blocks, strict=True) if r > 0)
     rest = n - sum(r for r, _ in blocks)
     if rest < 1 or any(r < 1 or k < 1 for r, k in blocks):
         raise ValueError(f"row blocks {blocks} do not fit {n} particles")
