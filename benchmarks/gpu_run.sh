@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # One prepared run on any CUDA machine with one or more GPUs: the device card, the throughput
-# benchmark (3D, float32), the ensemble sharded over 1, 2, 4, ... and all D GPUs (D from
-# JAX), and the engine tests, each stage within its share of a time budget.
+# benchmark (3D, float32), the ensemble and one run sharded over 1, 2, 4, ... and all D GPUs
+# (D from JAX), and the engine tests, each stage within its share of a time budget.
 #
 #   bash benchmarks/gpu_run.sh [OUT_DIR] [BUDGET_S]     # defaults: $OUT or ./gpu_out, 540
 #
@@ -9,7 +9,8 @@
 # install); packages it lacks come from WHEELS_DIR (a folder of wheels, for a machine without
 # an index) when that is set, else from pip. Without a CUDA JAX, a venv with
 # `pip install ".[cuda13]"` (or cuda12; needs an index). Everything lands in OUT_DIR: log.txt,
-# device.txt, throughput_N*.txt, sharded_ensemble.json/.txt, tests.txt and summary.txt.
+# device.txt, throughput_N*.txt, sharded_ensemble.json/.txt, sharded_run.json/.txt, tests.txt
+# and summary.txt.
 set -uo pipefail
 
 HERE="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
@@ -82,6 +83,14 @@ timeout "$LIMIT" $PY benchmarks/sharded_ensemble.py --devices $COUNTS --members 
 echo "rc $?"
 cat "$OUT_DIR/sharded_ensemble.txt"
 
+# ---- one run sharded over the same device counts (3D, N = 64^3, float32) ------------------
+LIMIT=$(($(left) / 2))
+stamp "sharded run over D in {$COUNTS} (limit ${LIMIT} s)"
+timeout "$LIMIT" $PY benchmarks/sharded_run.py --devices $COUNTS --dim 3 --n-side 64 \
+  --steps 20 --json "$OUT_DIR/sharded_run.json" > "$OUT_DIR/sharded_run.txt" 2>&1
+echo "rc $?"
+cat "$OUT_DIR/sharded_run.txt"
+
 # ---- tests (CPU: forced host devices, the CUDA lowering, the ensemble engine) -------------
 LIMIT=$(($(left) - 10))
 stamp "tests (limit ${LIMIT} s)"
@@ -102,6 +111,7 @@ stamp "summary"
     [[ -f "$f" ]] && grep -E "particles |particle-steps/s|peak" "$f"
   done
   grep -E "^D = " "$OUT_DIR/sharded_ensemble.txt"
+  [[ -f "$OUT_DIR/sharded_run.txt" ]] && grep -E "^D = " "$OUT_DIR/sharded_run.txt"
   [[ -f "$OUT_DIR/tests.txt" ]] && tail -n 1 "$OUT_DIR/tests.txt"
 } > "$OUT_DIR/summary.txt"
 cat "$OUT_DIR/summary.txt"

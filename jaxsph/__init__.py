@@ -61,6 +61,7 @@ _NAMES = {
     "Simulation": "jaxsph.engine.simulation",
     "advance": "jaxsph.engine.simulation",
     "setup": "jaxsph.engine.simulation",
+    "shard": "jaxsph.engine.simulation",
     "State": "jaxsph.core.state",
     "internal_energy_total": "jaxsph.core.state",
     "kinetic_energy": "jaxsph.core.state",
@@ -118,6 +119,7 @@ __all__ = [
     "setup",
     "setup_ensemble",
     "setup_scene",
+    "shard",
     "studies",
     "trajectory",
 ]

@@ -1,5 +1,6 @@
 """Ensembles sharded over devices: members equal their unsharded runs on 4 forced host devices
-and across two processes joined by ``jax.distributed``.
+and across two processes joined by ``jax.distributed``; one run sharded over 4 forced host
+devices equals its single-device run, gradients included.
 
 XLA takes ``--xla_force_host_platform_device_count`` only when JAX initialises, so each case
 runs ``tests/sharded_ensemble_run.py`` in a fresh process; that script compares inside its own
@@ -18,17 +19,18 @@ import numpy as np
 import pytest
 
 SCRIPT = Path(__file__).with_name("sharded_ensemble_run.py")
+SINGLE = Path(__file__).with_name("sharded_single_run.py")
 #: Members equal their unsharded runs to 1e-12 (float64): each device runs the same per-member
 #: arithmetic on its block; only XLA's vectorisation over a different member count differs
 #: (measured <= 1.3e-15 over 20 adaptive steps).
 TOL = 1e-12
 
 
-def _run(*args):
+def _run(*args, script=SCRIPT):
     """Start the script in a fresh process (no inherited XLA_FLAGS)."""
     env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
     return subprocess.Popen(
-        [sys.executable, str(SCRIPT), *map(str, args)],
+        [sys.executable, str(script), *map(str, args)],
         env=env,
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
@@ -119,3 +121,51 @@ def test_batched_sweep_uses_every_local_device(tmp_path):
                 x, y = np.asarray(a["PartType0"][key]), np.asarray(b["PartType0"][key])
                 largest = max(largest, float(np.max(np.abs(x - y))))
     assert largest <= TOL
+
+
+@pytest.fixture(scope="module")
+def single(tmp_path_factory, request):
+    """The report of one run sharded over 4 forced devices against its one-device run."""
+    out = tmp_path_factory.mktemp("single") / "single.json"
+    cache = request.config.cache.mkdir("xla")
+    _wait(_run(out, cache, script=SINGLE))
+    return json.loads(out.read_text()) | {"mlir": str(out.with_suffix(".mlir"))}
+
+
+@pytest.mark.parametrize("case", ["2d", "cohesion", "3d", "overflow"])
+@pytest.mark.slow  # 4 forced devices: a subprocess of ten run compiles, ~4 min
+def test_sharded_run_equals_its_single_device_run(single, case):
+    """``jaxsph.shard`` over 4 devices: the state and every list block are split over the
+    devices (block rows multiples of 4), the run takes the same steps and rebuilds and ends
+    within 1e-12 of the one-device run (float64; only the order of XLA's partitioned sums
+    differs: measured <= 1.2e-14); the narrow list's overflow is redone on every device."""
+    r = single[case]
+    assert r["devices"] == 4 and r["state_split"] and r["lists_split"]
+    assert all(rows % 4 == 0 for rows in r["block_rows"])
+    assert r["steps"][0] == r["steps"][1] > 0 and r["rebuilds"][0] == r["rebuilds"][1]
+    assert r["difference"] <= TOL
+    if case == "overflow":
+        assert r["k_max"] > 8  # the redo happened
+
+
+@pytest.mark.slow  # shares the subprocess above
+def test_sharded_rollout_gradient_equals_single_device(single):
+    """d(sum u^2 + sum v^2)/d(kappa, alpha) through a 10-step rollout: sharded over 4 devices
+    equal to one device within 1e-10 relative (the arithmetic is the same up to summation
+    order: measured 4e-16); a device count that does not divide N is refused in one line."""
+    g = single["gradient"]
+    assert g["relative"] <= 1e-10 and all(abs(x) > 0 for x in g["plain"])
+    assert single["refused"].startswith("invalid devices = 3: N = 400 particles")
+
+
+@pytest.mark.slow  # shares the subprocess above
+def test_sharded_run_chunk_lowers_for_cuda(single):
+    """The chunk of the 2D run sharded over 4 forced host devices lowers for CUDA with no
+    host callback, no CPU-only custom call and no dtype a GPU lacks."""
+    from tests.test_cuda_lowering import GPU_CUSTOM_CALLS, GPU_DTYPES, _audit
+
+    assert single["export"] == [4, ["cuda"]]
+    text = Path(single["mlir"]).read_text()
+    calls, dtypes = _audit(text)
+    assert calls <= GPU_CUSTOM_CALLS and "callback" not in text
+    assert dtypes <= GPU_DTYPES and "f64" in dtypes

@@ -31,6 +31,7 @@ from jaxsph.config import Config, ConfigError, Params, run_dtype
 from jaxsph.core.batching import member
 from jaxsph.engine import host_loop
 from jaxsph.engine.memory import guard_search
+from jaxsph.engine.placement import pick_devices
 from jaxsph.engine.scan import make_chunk
 from jaxsph.engine.simulation import Simulation, compiled, setup
 from jaxsph.engine.sizing import common_grid, grown_spec, widened_spec
@@ -61,7 +62,7 @@ class Ensemble:
     ):
         self.cfg, self.spec, self.n, self.size = cfg, spec, n, size
         self.params = params  # the members' Params [size] (None: cfg's for every member)
-        self.devices = _pick_devices(devices)
+        self.devices = pick_devices(devices)
         self.sim = Simulation(cfg, spec, n)
         # shared with every equal ensemble in the process (compiled once)
         layout = (size, tuple(self.devices))
@@ -354,18 +355,6 @@ def _common_neighbours(builder: NeighbourBuilder, states) -> Neighbours:
     """Every member's lists at its state with the one spec of the ensemble, stacked (a list
     that overflows is flagged, and the host loop grows the spec)."""
     return _stack([builder.allocate(s.pos, s.h) for s in states])
-
-
-def _pick_devices(devices) -> tuple:
-    """The devices of an ensemble: all (None), the first ``devices`` (an int) or those given."""
-    every = jax.devices()
-    if devices is None:
-        return tuple(every)
-    if isinstance(devices, int):
-        if not 1 <= devices <= len(every):
-            raise ConfigError(f"invalid devices = {devices}: {len(every)} available")
-        return tuple(every[:devices])
-    return tuple(devices)
 
 
 def _global(x, *, sharding: NamedSharding, pad: int):

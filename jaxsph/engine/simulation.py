@@ -8,6 +8,7 @@ differentiable run (see :mod:`jaxsph.engine.differentiable` for long, checkpoint
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 
 import jax
@@ -17,6 +18,7 @@ from jaxsph.config import Config, ConfigError, Params, run_dtype
 from jaxsph.core.state import State
 from jaxsph.engine import errors, host_loop
 from jaxsph.engine.memory import guard_search
+from jaxsph.engine.placement import pick_devices, place_particles
 from jaxsph.engine.scan import make_chunk
 from jaxsph.engine.sizing import builder as shared_builder
 from jaxsph.engine.sizing import grown_spec, initial_density, widened_spec
@@ -41,9 +43,15 @@ class Simulation:
     again, in a notebook cell or a sweep, compiles nothing new.
     """
 
-    def __init__(self, cfg: Config, spec: NeighbourSpec, n: int):
+    def __init__(self, cfg: Config, spec: NeighbourSpec, n: int, devices=None):
         self.cfg, self.spec, self.n = cfg, spec, n
+        #: the devices of a sharded run (:func:`shard`), None for one device
+        self.devices = tuple(devices) if devices is not None and len(devices) > 1 else None
         self.builder, self.step, self._chunks = compiled(cfg, spec, n)
+
+    def _like(self, spec: NeighbourSpec) -> Simulation:
+        """This simulation (its devices too) with neighbour spec ``spec``."""
+        return Simulation(self.cfg, spec, self.n, self.devices)
 
     def chunk_fn(self, n_steps: int):
         """The jitted chunk of ``n_steps`` steps (compiled once per length)."""
@@ -62,7 +70,7 @@ class Simulation:
 
     def grown(self, nbrs: Neighbours, state: State) -> Simulation:
         """A simulation with a larger neighbour spec after ``nbrs`` reported trouble."""
-        return Simulation(self.cfg, grown_spec(self.cfg, self.spec, nbrs, state), self.n)
+        return self._like(grown_spec(self.cfg, self.spec, nbrs, state))
 
     def regrown(self, out: Carry, start: Carry) -> tuple[Simulation, Carry]:
         """After a pure run from ``start`` (:func:`~jaxsph.engine.differentiable.rollout`)
@@ -77,12 +85,14 @@ class Simulation:
     def widened(self, nbrs: Neighbours) -> Simulation:
         """A simulation with more room in every neighbour list (see
         :func:`~jaxsph.engine.sizing.widened_spec`)."""
-        return Simulation(self.cfg, widened_spec(self.spec, nbrs, self.n), self.n)
+        return self._like(widened_spec(self.spec, nbrs, self.n))
 
     def fresh_neighbours(self, state: State) -> Neighbours:
-        """A new jax-md allocation at ``state`` (refused if it cannot fit in memory)."""
+        """A new allocation at ``state`` (refused if it cannot fit in memory); a sharded
+        run's is split over its devices like the rest of its carry."""
         guard_search(self.cfg, state.pos, self.spec)
-        return self.builder.allocate(state.pos, state.h)
+        nbrs = self.builder.allocate(state.pos, state.h)
+        return nbrs if self.devices is None else place_particles(nbrs, self.devices)
 
 
 @functools.lru_cache(maxsize=32)
@@ -175,6 +185,35 @@ def setup(cfg: Config, pos, mass, *, vel=None, u=None, T=None, ids=None, dtype=N
     state = initial_rates(cfg, state, nbrs, params)
     sim = Simulation(cfg, spec, n)
     return sim, Carry(state, nbrs, errors.Status.healthy(dtype))
+
+
+def shard(sim: Simulation, carry: Carry, devices=None) -> tuple[Simulation, Carry]:
+    """One run spread over several devices: ``(sim, carry)`` to pass to :func:`advance` (or
+    :func:`~jaxsph.engine.differentiable.rollout`, whose gradients follow).
+
+    ``devices``: every device of the process (None, the default), the first that many (an
+    int) or a sequence. The particles' rows are split evenly over them: N must be a multiple
+    of the device count. The neighbour lists are re-allocated with row blocks that the count
+    divides (``NeighbourSpec.row_quantum``), and every array with one row per particle or per
+    list row is split over the devices, the rest replicated; the jitted chunk then runs as one
+    SPMD program, and a run equals its single-device run to rounding. Overflow redos, failure
+    stops and restarts work as on one device (a device's trouble stops the whole chunk). What
+    this divides: the state and the lists at rest, 1/D each; what it does not: the
+    temporaries of a step (docs/devices.md). With one device, ``(sim, carry)`` unchanged.
+    """
+    chosen = pick_devices(devices)
+    if len(chosen) == 1:
+        return sim, carry
+    d = len(chosen)
+    if sim.n % d:
+        raise ConfigError(
+            f"invalid devices = {d}: N = {sim.n} particles do not split evenly over {d} "
+            f"devices; use a multiple of {d} particles or another device count"
+        )
+    spec = dataclasses.replace(sim.spec, row_quantum=d)
+    sharded = Simulation(sim.cfg, spec, sim.n, chosen)
+    carry = place_particles(carry, chosen)
+    return sharded, carry._replace(nbrs=sharded.fresh_neighbours(carry.state))
 
 
 def _as(dtype):

@@ -1,0 +1,56 @@
+"""Where a run's arrays live on several devices: the device choice shared by ensembles and
+sharded single runs, and the particle placement of a sharded single run.
+
+A single run is spread over D devices by placing its carry, not by a second engine: every
+array with one row per particle (or per row of a neighbour-list block) is split along that
+axis over a one-axis :class:`jax.sharding.Mesh` ("particles"), everything else is
+replicated, and the same jitted chunk then compiles to one SPMD program (XLA's partitioner
+inserts the all-gathers the pair passes need). See docs/devices.md for what this divides and
+what it does not.
+"""
+
+from __future__ import annotations
+
+import jax
+import numpy as np
+from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+from jaxsph.config import ConfigError
+
+
+def pick_devices(devices) -> tuple:
+    """The devices to use: all (None), the first ``devices`` (an int) or those given."""
+    every = jax.devices()
+    if devices is None:
+        return tuple(every)
+    if isinstance(devices, int):
+        if not 1 <= devices <= len(every):
+            raise ConfigError(f"invalid devices = {devices}: {len(every)} available")
+        return tuple(every[:devices])
+    return tuple(devices)
+
+
+def particle_mesh(devices) -> Mesh:
+    """The one-axis ("particles") mesh of ``devices``."""
+    return Mesh(np.asarray(devices), ("particles",))
+
+
+def place_particles(tree, devices):
+    """``tree`` on ``devices``: every array whose first axis the device count divides is
+    split along it (per-particle fields, list blocks of a row count that is a multiple of D),
+    the rest (scalars, small tables) is replicated on every device."""
+    mesh = particle_mesh(devices)
+    split = NamedSharding(mesh, PartitionSpec("particles"))
+    whole = NamedSharding(mesh, PartitionSpec())
+    d = len(devices)
+
+    def put(x):
+        if not hasattr(x, "shape"):
+            return x
+        divisible = np.ndim(x) >= 1 and x.shape[0] >= d and x.shape[0] % d == 0
+        return jax.device_put(x, split if divisible else whole)
+
+    return jax.tree.map(put, tree)
+
+
+__all__ = ["particle_mesh", "pick_devices", "place_particles"]
