@@ -187,7 +187,8 @@ def report(args):
 
 def tension_fit(dirs, a=2.0, b=0.5, k_B=1.0, dim=2):
     """sigma(T) from the slab case of each directory, the kink estimate at its own H, and
-    power-law fits in 1 - T/T_c over all points and over the three nearest T_c."""
+    power-law fits in 1 - T/T_c over all points and over the three nearest T_c; at one
+    temperature, a power law in h (one λ) or in λ = cohesion_range (several)."""
     from jaxsph.analysis.surface import kink_tension, tension_exponent
     from jaxsph.analysis.thermo import binodal, critical_point
 
@@ -200,24 +201,29 @@ def tension_fit(dirs, a=2.0, b=0.5, k_B=1.0, dim=2):
         sig, err = _mean_se([r["sigma"] for r in late])
         rho_v, rho_l, _ = binodal(p["T0"], a, b, k_B)
         H = p["lam"] * c["h_liq"]
-        rows.append((p["T0"], c["n"], c["h_liq"], sig, err, kink_tension(a, rho_l - rho_v, H, dim)))
+        kink = kink_tension(a, rho_l - rho_v, H, dim)
+        rows.append((p["T0"], p["lam"], c["n"], c["h_liq"], sig, err, kink))
     rows.sort()
     lines = [
         f"T_c = {T_c:.6f}; sigma = (L/2)(Pi_xx - Pi_yy), mean ± standard error over the outputs",
         "",
-        "| T0 | 1 - T0/T_c | N | h_liq | sigma | kink (a/2) Δrho² <|x|>_W H | sigma / kink |",
-        "|---|---|---|---|---|---|---|",
+        "| T0 | 1 - T0/T_c | λ | N | h_liq | sigma | kink (a/2) Δrho² <|x|>_W λ h_liq "
+        "| sigma / kink |",
+        "|---|---|---|---|---|---|---|---|",
     ]
-    for T, n, h, sig, err, kink in rows:
+    for T, lam, n, h, sig, err, kink in rows:
         lines.append(
-            f"| {T:.3f} | {1 - T / T_c:.4f} | {n} | {h:.4f} | {sig:.5f} ± {err:.5f} | "
+            f"| {T:.3f} | {1 - T / T_c:.4f} | {lam:g} | {n} | {h:.4f} | {sig:.5f} ± {err:.5f} | "
             f"{kink:.5f} | {sig / kink:.3f} |"
         )
-    T, h, sig, err = (np.array([r[i] for r in rows]) for i in (0, 2, 3, 4))
+    T, lam, h, sig, err = (np.array([r[i] for r in rows]) for i in (0, 1, 3, 4, 5))
     w = (sig / np.maximum(err, 1e-3 * sig)) ** 2  # 1 / variance of log sigma
-    if len(set(T)) == 1 and len(T) >= 2:  # one temperature: sigma against the resolution
-        slope = np.polyfit(np.log(h), np.log(sig), 1, w=np.sqrt(w))[0]
-        lines.append(f"\nat T0 = {T[0]:g}: sigma ∝ h_liq^p, p = {slope:.3f} (weighted log fit)")
+    if len(set(T)) == 1 and len(T) >= 2:  # one temperature: sigma against h or against λ
+        x, name = (lam, "λ") if len(set(lam)) > 1 else (h, "h_liq")
+        slope = np.polyfit(np.log(x), np.log(sig), 1, w=np.sqrt(w))[0]
+        lines.append(f"\nat T0 = {T[0]:g}: sigma ∝ {name}^p, p = {slope:.3f} (weighted log fit)")
+        print("\n".join(lines))
+        return
     for label, keep in (("all", slice(None)), ("three nearest T_c", slice(-3, None))):
         if len(set(T[keep])) >= 3:
             fit = tension_exponent(T[keep], sig[keep], T_c, weights=w[keep])
