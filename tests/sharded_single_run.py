@@ -6,6 +6,7 @@ For each case a run is advanced on one device and, from the same start, sharded 
 devices (``jaxsph.shard``); the largest difference, the steps and rebuilds, and how the
 arrays were placed go to OUT.json. Cases: 2D with thermostat, conduction and viscosity; the
 cohesion option; 3D; a deliberately narrow list whose first chunk overflows and is redone;
+the passes swept in pieces of 32 rows; a run that fails at its first step;
 the gradient of an observable through a 10-step ``rollout`` with respect to κ and α; and the
 sharded chunk lowered for CUDA (``jax.export``), its text to OUT.json's ``.mlir`` sibling.
 """
@@ -78,6 +79,19 @@ def run_case(cfg, side, dim, t_end, narrow=False):
     return report(plain, sharded, ssim)
 
 
+def pieces_case(cfg):
+    """The 2D case with the pair passes swept 32 rows at a time (each device's share of the
+    larger block in pieces, the last overlapping), as blocks of more than ROW_CHUNK rows are;
+    its own configuration, so that nothing compiled with the default piece size is reused."""
+    from jaxsph.neighbours import pairs  # noqa: PLC0415
+
+    default, pairs.ROW_CHUNK = pairs.ROW_CHUNK, 32
+    try:
+        return run_case(cfg, 20, 2, 0.02)
+    finally:
+        pairs.ROW_CHUNK = default
+
+
 def gradient_case(cfg, side):
     sim, carry = start(cfg, side, 2)
     params = cfg.params()
@@ -96,6 +110,21 @@ def gradient_case(cfg, side):
         "sharded": sharded,
         "relative": max(abs(a / b - 1.0) for a, b in zip(sharded, plain, strict=True)),
     }
+
+
+def failure_case(cfg, side):
+    """A run told that every time step is too short (``dt_min`` above any Δt): the one-device
+    and the sharded run stop at their first step with the same error."""
+    sim, carry = start(cfg, side, 2)
+    params = cfg.params()._replace(dt_min=jnp.asarray(1.0))
+    messages = []
+    for s, c in ((sim, carry), jaxsph.shard(sim, carry)):
+        try:
+            jaxsph.advance(s, c, 0.01, params=params)
+            messages.append("")
+        except jaxsph.SimulationError as err:
+            messages.append(str(err))
+    return messages
 
 
 def refusal(cfg, side):
@@ -135,8 +164,10 @@ def main(out_json):
         "cohesion": run_case(jaxsph.Config(dim=2, cohesion_range=1.5, **base), 20, 2, 0.03),
         "3d": run_case(jaxsph.Config(dim=3, **{**base, "n_ngb": 30}), 8, 3, 0.01),
         "overflow": run_case(cfg2, 20, 2, 0.01, narrow=True),
+        "pieces": pieces_case(jaxsph.Config(dim=2, **{**base, "dt_max": 1.1e-3})),
         "gradient": gradient_case(cfg2, 16),
         "refused": refusal(cfg2, 20),
+        "failure": failure_case(cfg2, 20),
         "export": export_sharded(cfg2, 20, out_json.replace(".json", ".mlir")),
     }
     with open(out_json, "w") as f:

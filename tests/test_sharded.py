@@ -132,13 +132,14 @@ def single(tmp_path_factory, request):
     return json.loads(out.read_text()) | {"mlir": str(out.with_suffix(".mlir"))}
 
 
-@pytest.mark.parametrize("case", ["2d", "cohesion", "3d", "overflow"])
+@pytest.mark.parametrize("case", ["2d", "cohesion", "3d", "overflow", "pieces"])
 @pytest.mark.slow  # 4 forced devices: a subprocess of ten run compiles, ~4 min
 def test_sharded_run_equals_its_single_device_run(single, case):
     """``jaxsph.shard`` over 4 devices: the state and every list block are split over the
     devices (block rows multiples of 4), the run takes the same steps and rebuilds and ends
     within 1e-12 of the one-device run (float64; only the order of XLA's partitioned sums
-    differs: measured <= 1.2e-14); the narrow list's overflow is redone on every device."""
+    differs: measured <= 1.5e-14); the narrow list's overflow is redone on every device; with
+    the passes swept in pieces, each device sweeps its own rows' pieces."""
     r = single[case]
     assert r["devices"] == 4 and r["state_split"] and r["lists_split"]
     assert all(rows % 4 == 0 for rows in r["block_rows"])
@@ -156,6 +157,15 @@ def test_sharded_rollout_gradient_equals_single_device(single):
     g = single["gradient"]
     assert g["relative"] <= 1e-10 and all(abs(x) > 0 for x in g["plain"])
     assert single["refused"].startswith("invalid devices = 3: N = 400 particles")
+
+
+@pytest.mark.slow  # shares the subprocess above
+def test_sharded_run_stops_as_its_single_device_run(single):
+    """A failure on any device stops the sharded run with the one-device run's error: the
+    same step, time, count and first particles (Δt below a dt_min of 1 at the first step)."""
+    plain, sharded = single["failure"]
+    assert plain and plain == sharded
+    assert "run stopped at step 1" in plain and "timestep collapsed" in plain
 
 
 @pytest.mark.slow  # shares the subprocess above

@@ -35,6 +35,19 @@ def particle_mesh(devices) -> Mesh:
     return Mesh(np.asarray(devices), ("particles",))
 
 
+def on_mesh(fn, devices):
+    """``fn`` traced under the abstract mesh of ``devices`` (``jax.sharding.use_abstract_mesh``,
+    usable inside ``jit``): the row splits of the neighbour layer
+    (:func:`jaxsph.neighbours.pairs.split_rows`) then keep each device on its own rows."""
+    mesh = particle_mesh(devices).abstract_mesh
+
+    def traced(*args):
+        with jax.sharding.use_abstract_mesh(mesh):
+            return fn(*args)
+
+    return traced
+
+
 def place_particles(tree, devices):
     """``tree`` on ``devices``: every array whose first axis the device count divides is
     split along it (per-particle fields, list blocks of a row count that is a multiple of D),
@@ -53,4 +66,4 @@ def place_particles(tree, devices):
     return jax.tree.map(put, tree)
 
 
-__all__ = ["particle_mesh", "pick_devices", "place_particles"]
+__all__ = ["on_mesh", "particle_mesh", "pick_devices", "place_particles"]

@@ -18,7 +18,7 @@ from jaxsph.config import Config, ConfigError, Params, run_dtype
 from jaxsph.core.state import State
 from jaxsph.engine import errors, host_loop
 from jaxsph.engine.memory import guard_search
-from jaxsph.engine.placement import pick_devices, place_particles
+from jaxsph.engine.placement import on_mesh, pick_devices, place_particles
 from jaxsph.engine.scan import make_chunk
 from jaxsph.engine.sizing import builder as shared_builder
 from jaxsph.engine.sizing import grown_spec, initial_density, widened_spec
@@ -47,16 +47,21 @@ class Simulation:
         self.cfg, self.spec, self.n = cfg, spec, n
         #: the devices of a sharded run (:func:`shard`), None for one device
         self.devices = tuple(devices) if devices is not None and len(devices) > 1 else None
-        self.builder, self.step, self._chunks = compiled(cfg, spec, n)
+        layout = None if self.devices is None else len(self.devices)
+        self.builder, self.step, self._chunks = compiled(cfg, spec, n, layout=layout)
 
     def _like(self, spec: NeighbourSpec) -> Simulation:
         """This simulation (its devices too) with neighbour spec ``spec``."""
         return Simulation(self.cfg, spec, self.n, self.devices)
 
     def chunk_fn(self, n_steps: int):
-        """The jitted chunk of ``n_steps`` steps (compiled once per length)."""
+        """The jitted chunk of ``n_steps`` steps (compiled once per length); a sharded run's
+        is traced under its device mesh, so that each device sweeps its own rows."""
         if n_steps not in self._chunks:
-            self._chunks[n_steps] = jax.jit(make_chunk(self.step, n_steps))
+            chunk = make_chunk(self.step, n_steps)
+            if self.devices is not None:
+                chunk = on_mesh(chunk, self.devices)
+            self._chunks[n_steps] = jax.jit(chunk)
         return self._chunks[n_steps]
 
     def run_steps(self, carry: Carry, params: Params, n_steps: int) -> Carry:
@@ -91,8 +96,12 @@ class Simulation:
         """A new allocation at ``state`` (refused if it cannot fit in memory); a sharded
         run's is split over its devices like the rest of its carry."""
         guard_search(self.cfg, state.pos, self.spec)
-        nbrs = self.builder.allocate(state.pos, state.h)
-        return nbrs if self.devices is None else place_particles(nbrs, self.devices)
+        if self.devices is None:
+            return self.builder.allocate(state.pos, state.h)
+        if "allocate" not in self._chunks:
+            self._chunks["allocate"] = jax.jit(on_mesh(self.builder.allocate, self.devices))
+        nbrs = self._chunks["allocate"](state.pos, state.h)
+        return place_particles(nbrs, self.devices)
 
 
 @functools.lru_cache(maxsize=32)
@@ -101,7 +110,8 @@ def compiled(
 ) -> tuple[NeighbourBuilder, object, dict]:
     """(builder, step, jitted chunks by key) of one (configuration, spec, N): a memo of pure
     functions over frozen, hashable keys, so that equal simulations (and equal ensembles:
-    ``batched``, with ``layout`` = (members, devices)) share their compiled programs.
+    ``batched``, with ``layout`` = (members, devices); a sharded run: ``layout`` = its
+    device count) share their compiled programs.
     ``jax.clear_caches()`` still frees the compiled code."""
     builder = shared_builder(spec, n, cfg.dim)
     make = make_static_step if cfg.fixed_particles else make_dynamic_step

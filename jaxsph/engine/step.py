@@ -34,6 +34,7 @@ from jaxsph.core.batching import member_cond
 from jaxsph.core.state import State, cohesive_density
 from jaxsph.engine import errors
 from jaxsph.neighbours.lists import NeighbourBuilder, Neighbours
+from jaxsph.neighbours.pairs import split_rows
 from jaxsph.physics import cohesion, eos, forces, timestep
 from jaxsph.physics.density import h_tolerance, solve_h
 from jaxsph.physics.thermostat import thermostat_temperatures, thermostat_transform
@@ -179,6 +180,7 @@ def make_dynamic_step(cfg: Config, builder: NeighbourBuilder, *, batched: bool =
     box = cfg.box
 
     def step(carry: Carry, params: Params, t_target) -> Carry:
+        carry = split_rows(carry)
         s = carry.state
         dt = _step_size(s, params, cfg, t_target)
         dudt = s.dudt + s.dudt_cond if cfg.use_conduction else s.dudt
@@ -266,7 +268,7 @@ def make_dynamic_step(cfg: Config, builder: NeighbourBuilder, *, batched: bool =
         )
         new, dt_i = finish_step(new, dens.residual, params, cfg, dt)
         code, bad = failure_checks(new, dens.residual, dt_i, params, cfg)
-        return commit_step(carry, new, nbrs, code, bad, batched)
+        return split_rows(commit_step(carry, new, nbrs, code, bad, batched))
 
     return step
 

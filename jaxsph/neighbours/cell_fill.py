@@ -10,8 +10,9 @@ is ever held. A rebuild sweeps the chunks of rows of :mod:`jaxsph.neighbours.cel
    the other particle, the reverse pairs its own search misses (R_j <= r_ij < R_i);
 2. **fill**: with the counts known the rows are ranked and assigned to the row blocks of the
    layout (:func:`jaxsph.neighbours.lists.plan_blocks`); each kept pair is written at (row, slot)
-   of a flat buffer of sum_b N_b K_b entries: own pairs at their rank within the row, reverse
-   pairs after the row's own ones, in the order the chunks find them.
+   of a flat buffer of sum_b N_b K_b entries (one buffer per block in a sharded run, each
+   split over the devices): own pairs at their rank within the row, reverse pairs after the
+   row's own ones, in the order the chunks find them.
 
 The largest buffers are the lists themselves (4 bytes a slot) and one chunk's candidates;
 every list is exactly the set the two-level packing gives from a one-level search (the same
@@ -28,7 +29,7 @@ import jax
 import jax.numpy as jnp
 
 from jaxsph.neighbours.cell_search import Grid, _pack_left, _prepare, chunk_candidates
-from jaxsph.neighbours.pairs import Block, PairList
+from jaxsph.neighbours.pairs import Block, PairList, row_devices, split_rows
 
 
 def _keeps(own, i, j, r2, keep_radii):
@@ -112,19 +113,46 @@ class _Layout:
         self.starts = starts
 
     def empty(self):
-        """The flat buffer with every slot pointing at its row's own particle (padding)."""
-        parts = []
-        for s, (r, k) in zip(self.starts, self.layout, strict=True):
-            parts.append(jnp.broadcast_to(self.order[s : s + r, None], (r, k)).reshape(-1))
-        return jnp.concatenate(parts) if len(parts) > 1 else parts[0]
+        """The buffers with every slot pointing at its row's own particle (padding): one
+        flat buffer of all the slots, or in a sharded run (every block's rows split over
+        the devices, :func:`~jaxsph.neighbours.pairs.split_rows`) one per block, so that
+        each device fills its own rows."""
+        parts = [
+            jnp.broadcast_to(self.order[s : s + r, None], (r, k)).reshape(-1)
+            for s, (r, k) in zip(self.starts, self.layout, strict=True)
+        ]
+        if self.split:
+            return tuple(split_rows(p) for p in parts)
+        return (jnp.concatenate(parts) if len(parts) > 1 else parts[0],)
 
-    def blocks(self, flat):
-        """(blocks, inverse, overflow of a block) of the filled flat buffer."""
+    @property
+    def split(self) -> bool:
+        """Is every block's row count split over the devices of a sharded run?"""
+        return all(row_devices(r) > 1 for r, _ in self.layout)
+
+    def write(self, bufs, slot, values):
+        """``bufs`` with ``values`` written at the slots ``slot`` (0 .. :attr:`total`;
+        :attr:`total` itself is dropped); per-block buffers take the slots in their range."""
+        if not self.split:
+            return (bufs[0].at[slot].set(values, mode="drop"),)
+        out, o = [], 0
+        for buf, (r, k) in zip(bufs, self.layout, strict=True):
+            local = slot - o
+            inside = (local >= 0) & (local < r * k)
+            out.append(split_rows(buf.at[jnp.where(inside, local, r * k)].set(values, mode="drop")))
+            o += r * k
+        return tuple(out)
+
+    def blocks(self, bufs):
+        """(blocks, inverse, overflow of a block) of the filled buffers."""
         out, over, o = [], jnp.zeros((), bool), 0
         one = len(self.layout) == 1
-        for s, (r, k) in zip(self.starts, self.layout, strict=True):
+        for b, (s, (r, k)) in enumerate(zip(self.starts, self.layout, strict=True)):
             rows = self.order[s : s + r]
-            idx = flat[o : o + r * k].reshape(r, k)
+            if self.split:
+                idx = split_rows(bufs[b].reshape(r, k))
+            else:
+                idx = bufs[0][o : o + r * k].reshape(r, k)
             out.append(Block(None if one else rows, idx, idx != rows[:, None]))
             over = over | (self.ranked[s + r - 1] > k)
             o += r * k
@@ -150,33 +178,33 @@ def fill_lists(pos, radius, keep_radii, grid: Grid, layouts):
     own_pad = jnp.concatenate([own_count, jnp.zeros((own_count.shape[0], 1), jnp.int32)], 1)
 
     def body(carry, cand):
-        flats, filled = carry
+        bufs_all, filled = carry
         local, i, j, r2, own, rev, stats = cand
         keeps = _keeps(own, i, j, r2, keep_radii)
-        new_flats, new_filled = [], []
-        for l, (flat, keep, place) in enumerate(zip(flats, keeps, places, strict=True)):
+        new_bufs, new_filled = [], []
+        for l, (bufs, keep, place) in enumerate(zip(bufs_all, keeps, places, strict=True)):
             k32 = keep.astype(jnp.int32)
             before = jnp.cumsum(k32, dtype=jnp.int32) - k32
             first = jax.ops.segment_min(before, local, num_segments=grid.chunk)
             slot = before - first[local]
             ok = keep & (slot < place.width[i])
-            flat = flat.at[jnp.where(ok, place.base[i] + slot, place.total)].set(j, mode="drop")
+            bufs = place.write(bufs, jnp.where(ok, place.base[i] + slot, place.total), j)
             # the pairs j's own search misses go to row j, after its own ones
             jj, ii = _pack_left(keep & rev, (j, i), grid.extra_cap, n)
             jj, ii = jax.lax.sort((jj, ii), num_keys=1)
             valid = jj < n
             slot = own_pad[l][jj] + filled[l][jj] + _group_rank(jj)
             ok = valid & (slot < place.width[jj])
-            flat = flat.at[jnp.where(ok, place.base[jj] + slot, place.total)].set(ii, mode="drop")
-            new_flats.append(flat)
+            bufs = place.write(bufs, jnp.where(ok, place.base[jj] + slot, place.total), ii)
+            new_bufs.append(bufs)
             new_filled.append(filled[l].at[jj].add(valid.astype(jnp.int32)))
-        return (tuple(new_flats), jnp.stack(new_filled)), stats
+        return (tuple(new_bufs), jnp.stack(new_filled)), stats
 
     init = (tuple(p.empty() for p in places), jnp.zeros((len(places), n + 1), jnp.int32))
-    ((flats, _), stats), _ = _sweep(body, init, pos, radius, grid)
+    ((bufs_all, _), stats), _ = _sweep(body, init, pos, radius, grid)
     out = []
-    for flat, place in zip(flats, places, strict=True):
-        pairs, over = place.blocks(flat)
+    for bufs, place in zip(bufs_all, places, strict=True):
+        pairs, over = place.blocks(bufs)
         out.append((pairs, place.ranked, over))
     return tuple(out), jnp.max(stats, axis=0)
 

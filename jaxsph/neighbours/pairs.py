@@ -72,7 +72,28 @@ def map_blocks(fn, pairs: PairList, *per_block):
 def _in_pieces(fn, block: Block, extra):
     """``fn`` on :data:`ROW_CHUNK` rows at a time, read in place (``dynamic_slice``): the
     last piece ends at the block's last row and overlaps the one before it, whose rows it
-    recomputes identically; no padded copy of the block is made."""
+    recomputes identically; no padded copy of the block is made.
+
+    In a sharded run (:func:`split_rows`) each device sweeps the pieces of its own rows: a
+    slice across the devices' rows would make XLA gather the whole block on every device."""
+    n_b = block.idx.shape[0]
+    d = row_devices(n_b)
+    if d > 1:
+        rows = jnp.arange(n_b, dtype=block.idx.dtype) if block.rows is None else block.rows
+        arrays = (rows, block.idx, block.mask, *extra)
+        local = split_rows(jax.tree.map(lambda x: x.reshape(d, n_b // d, *x.shape[1:]), arrays))
+
+        def own(a):
+            r, idx, mask, *rest = a
+            return _pieces(fn, Block(r, idx, mask), rest)
+
+        out = jax.vmap(own)(local)
+        return jax.tree.map(lambda y: y.reshape(n_b, *y.shape[2:]), out)
+    return _pieces(fn, block, extra)
+
+
+def _pieces(fn, block: Block, extra):
+    """:func:`_in_pieces` on one device's rows."""
     n_b = block.idx.shape[0]
     if n_b <= ROW_CHUNK:
         return fn(block, *extra)
@@ -97,6 +118,34 @@ def _in_pieces(fn, block: Block, extra):
     return jax.tree.map(join, out)
 
 
+def row_devices(n_rows: int) -> int:
+    """The devices of the current mesh's "particles" axis when they split ``n_rows`` evenly
+    (a sharded run), else 1."""
+    mesh = jax.sharding.get_abstract_mesh()
+    if mesh.empty or "particles" not in mesh.axis_names:
+        return 1
+    d = mesh.shape["particles"]
+    return d if n_rows >= d and n_rows % d == 0 else 1
+
+
+def split_rows(tree):
+    """Every array of ``tree`` whose first axis the device count divides, split along that
+    axis over the "particles" axis of the current mesh (a sharded run traces its step under
+    ``jax.set_mesh``), so that XLA's partitioner keeps per-particle fields and list rows
+    where they are owned; ``tree`` unchanged without such a mesh."""
+    mesh = jax.sharding.get_abstract_mesh()
+    if mesh.empty or "particles" not in mesh.axis_names:
+        return tree
+    spec = jax.sharding.PartitionSpec("particles")
+
+    def put(x):
+        if getattr(x, "ndim", 0) >= 1 and row_devices(x.shape[0]) > 1:
+            return jax.lax.with_sharding_constraint(x, spec)
+        return x
+
+    return jax.tree.map(put, tree)
+
+
 def row_values(x, rows):
     """Row-side values of a block: ``x[rows]``, or ``x`` itself when ``rows`` is None."""
     return x if rows is None else x[rows]
@@ -117,4 +166,13 @@ def pair_separations(pos, idx, box, rows=None):
     return dxs, r2
 
 
-__all__ = ["ROW_CHUNK", "Block", "PairList", "map_blocks", "pair_separations", "row_values"]
+__all__ = [
+    "ROW_CHUNK",
+    "Block",
+    "PairList",
+    "map_blocks",
+    "pair_separations",
+    "row_devices",
+    "row_values",
+    "split_rows",
+]
