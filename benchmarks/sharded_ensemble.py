@@ -15,34 +15,18 @@ show that the sharded program is right and how memory divides, not speed. Nothin
 
 from __future__ import annotations
 
-import argparse
 import json
-import os
 import sys
 import time
 
+import device_options
+
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--devices", type=int, nargs="+", default=None)
+    ap = device_options.parser(__doc__.splitlines()[0], n_side=16, steps=50, dtype="float64")
     ap.add_argument("--members", type=int, default=8)
-    ap.add_argument("--n-side", type=int, default=16)
-    ap.add_argument("--dim", type=int, choices=[2, 3], default=2)
-    ap.add_argument("--n-ngb", type=float, default=None)
-    ap.add_argument("--steps", type=int, default=50)
-    ap.add_argument("--force-host", type=int, default=0)
-    ap.add_argument("--dtype", choices=["float32", "float64"], default="float64")
-    ap.add_argument("--json", default=None)
     args = ap.parse_args(argv)
-    if args.force_host:  # before JAX initialises
-        flag = f"--xla_force_host_platform_device_count={args.force_host}"
-        os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} {flag}"
-        os.environ.setdefault("JAX_PLATFORMS", "cpu")
-
-    import jax  # noqa: PLC0415
-
-    if args.dtype == "float64":
-        jax.config.update("jax_enable_x64", True)
+    jax = device_options.start_jax(args)
     import jax.numpy as jnp  # noqa: PLC0415
     import numpy as np  # noqa: PLC0415
     from jax.sharding import NamedSharding, PartitionSpec  # noqa: PLC0415

@@ -14,32 +14,16 @@ they show that the sharded run is right and how memory divides, not speed. Nothi
 
 from __future__ import annotations
 
-import argparse
 import json
-import os
 import time
+
+import device_options
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--devices", type=int, nargs="+", default=None)
-    ap.add_argument("--n-side", type=int, default=200)
-    ap.add_argument("--dim", type=int, choices=[2, 3], default=2)
-    ap.add_argument("--n-ngb", type=float, default=None)
-    ap.add_argument("--steps", type=int, default=10)
-    ap.add_argument("--force-host", type=int, default=0)
-    ap.add_argument("--dtype", choices=["float32", "float64"], default="float32")
-    ap.add_argument("--json", default=None)
+    ap = device_options.parser(__doc__.splitlines()[0], n_side=200, steps=10, dtype="float32")
     args = ap.parse_args(argv)
-    if args.force_host:  # before JAX initialises
-        flag = f"--xla_force_host_platform_device_count={args.force_host}"
-        os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} {flag}"
-        os.environ.setdefault("JAX_PLATFORMS", "cpu")
-
-    import jax  # noqa: PLC0415
-
-    if args.dtype == "float64":
-        jax.config.update("jax_enable_x64", True)
+    jax = device_options.start_jax(args)
     import jax.numpy as jnp  # noqa: PLC0415
 
     import jaxsph  # noqa: PLC0415
