@@ -206,10 +206,11 @@ def shard(sim: Simulation, carry: Carry, devices=None) -> tuple[Simulation, Carr
     of the device count. The neighbour lists are re-allocated with row blocks that the count
     divides (``NeighbourSpec.row_quantum``), and every array with one row per particle or per
     list row is split over the devices, the rest replicated; the jitted chunk then runs as one
-    SPMD program, and a run equals its single-device run to rounding. Overflow redos, failure
-    stops and restarts work as on one device (a device's trouble stops the whole chunk). What
-    this divides: the state and the lists at rest, 1/D each; what it does not: the
-    temporaries of a step (docs/devices.md). With one device, ``(sim, carry)`` unchanged.
+    SPMD program traced under the device mesh, in which each device fills and sweeps its own
+    list rows; a run equals its single-device run to rounding. Overflow redos, failure stops
+    and restarts work as on one device (a device's trouble stops the whole chunk). The state
+    and the lists divide by D; the search and the per-particle fields every pass reads stay
+    replicated (docs/devices.md). With one device, ``(sim, carry)`` unchanged.
     """
     chosen = pick_devices(devices)
     if len(chosen) == 1:

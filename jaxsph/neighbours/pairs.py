@@ -129,13 +129,11 @@ def row_devices(n_rows: int) -> int:
 
 
 def split_rows(tree):
-    """Every array of ``tree`` whose first axis the device count divides, split along that
-    axis over the "particles" axis of the current mesh (a sharded run traces its step under
-    ``jax.set_mesh``), so that XLA's partitioner keeps per-particle fields and list rows
-    where they are owned; ``tree`` unchanged without such a mesh."""
-    mesh = jax.sharding.get_abstract_mesh()
-    if mesh.empty or "particles" not in mesh.axis_names:
-        return tree
+    """Every array of ``tree`` whose first axis the device count divides (:func:`row_devices`),
+    split along that axis over the "particles" axis of the current abstract mesh (a sharded
+    run traces its chunk under ``jax.sharding.use_abstract_mesh``), so that XLA's partitioner
+    keeps per-particle fields and list rows where they are owned; ``tree`` unchanged without
+    such a mesh."""
     spec = jax.sharding.PartitionSpec("particles")
 
     def put(x):
