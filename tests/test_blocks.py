@@ -122,7 +122,7 @@ def _close(a, b):
 def test_blocked_passes_equal_one_padded_block(two_phase):
     sim, carry = two_phase
     s, pairs = carry.state, carry.nbrs.pairs
-    one = PairList((Block(None, *pairs.padded()),), None)
+    one = PairList((Block(None, pairs.padded()[0]),), None)
     rng = np.random.default_rng(4)
     # h solve from a perturbed start: 60 Newton iterations over every block
     h0 = s.h * (1 + 0.05 * rng.uniform(-1, 1, sim.n))

@@ -125,8 +125,8 @@ def test_restart_is_checked(tmp_path, capsys):
 def test_ensemble_counts_every_member(slabs):
     # The guard's figure for m members, written out here from the list layout (not taken
     # from memory.estimate): the compilation's fixed part once plus the fitted factor times
-    # m members' buffers, each member's counted as lists slots x 5 bytes (an int32 index and
-    # a bool mask per slot), pass temporaries slots x PASS_BYTES_PER_FLOAT float64s, state
+    # m members' buffers, each member's counted as lists slots x 4 bytes (an int32 index per
+    # slot; the mask is computed from it), pass temporaries slots x PASS_BYTES_PER_FLOAT float64s, state
     # N x STATE_FLOATS float64s and the one-level search the fill's figure (checked against
     # XLA's buffer assignment above). A limit at 2.5 members' figure: three members are
     # refused at once, and the refusal reports three members' figure and the parts.
@@ -137,7 +137,7 @@ def test_ensemble_counts_every_member(slabs):
     spec = setup(cfg, pos, mass, T=0.8)[0].spec
     assert not spec.two_level and not spec.split
     n, slots, itemsize = len(pos), spec.slots(len(pos)), 8  # float64
-    lists = 5 * slots
+    lists = 4 * slots
     passes = slots * memory.PASS_BYTES_PER_FLOAT * itemsize
     state = n * memory.STATE_FLOATS * itemsize
     search = cell_fill.fill_bytes(spec.grid, n, slots)

@@ -5,9 +5,9 @@ A run's memory above the start-up is dominated by its neighbour machinery, sized
 
 - the cell search (:func:`jaxsph.neighbours.cell_search.search_bytes`): one chunk's candidates, the
   chunks' packed pairs (the standing big list) and the sort by cell;
-- the compact list's row blocks, sum_b N_b K_b slots (index and mask, 5 bytes each; twice
-  over with the cohesion option's short list), and the per-pair temporaries of the passes
-  over them (about ``PASS_BYTES`` floats per slot);
+- the compact list's row blocks, sum_b N_b K_b slots (a 4-byte index each: the mask is
+  computed; twice over with the cohesion option's short list), and the per-pair temporaries
+  of the passes over them (about ``PASS_BYTES`` floats per slot);
 - the state and its copies through a step (``STATE_FLOATS`` floats per particle).
 
 The parts are counted from the static sizes; their sum times ``PEAK_FACTOR`` plus
@@ -76,7 +76,7 @@ def estimate(spec, n: int, dim: int, itemsize: int, members: int = 1) -> Estimat
         search = search_bytes(grid, n, dim, itemsize)
     else:  # the lists are filled by the search itself
         search = fill_bytes(grid, n, slots, 2 if spec.split else 1)
-    lists = slots * 5
+    lists = slots * 4
     if spec.two_level:  # the standing big list is held between rebuilds
         lists += -(-n // grid.chunk) * (grid.pair_cap + grid.extra_cap) * 8
     passes = slots * PASS_BYTES_PER_FLOAT * itemsize

@@ -153,7 +153,7 @@ class _Layout:
                 idx = split_rows(bufs[b].reshape(r, k))
             else:
                 idx = bufs[0][o : o + r * k].reshape(r, k)
-            out.append(Block(None if one else rows, idx, idx != rows[:, None]))
+            out.append(Block(None if one else rows, idx))
             over = over | (self.ranked[s + r - 1] > k)
             o += r * k
         return PairList(tuple(out), None if one else self.rank), over

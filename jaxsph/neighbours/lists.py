@@ -58,7 +58,8 @@ with its own row blocks (``short_k_max``, ``short_blocks``) and counts. The keep
 rebuild rules above hold for both with the same d_1 + d_2, so the hydro passes sum over the
 pairs of the paper's model, not λ^d times as many.
 
-Padding entries point to the particle itself and carry ``mask = False``.
+Padding entries point to the particle itself; ``Block.mask`` (the entries that do not) is
+computed, not stored.
 """
 
 from __future__ import annotations
@@ -280,14 +281,13 @@ def _segments(big: SearchResult, keep_own, keep_rev, n: int):
     return segments, (count_own + count_rev)[:n]
 
 
-def _scatter(idx, mask, local, segments, in_rows, width):
+def _scatter(idx, local, segments, in_rows, width):
     """Write the kept entries of ``segments`` whose row is ``in_rows`` at (local row, slot)."""
     for row, col, slot, keep in segments:
         ok = keep & in_rows[row] & (slot < width)
         r = jnp.where(ok, local[row], idx.shape[0])  # out of range: dropped
         idx = idx.at[r, slot].set(col, mode="drop")
-        mask = mask.at[r, slot].set(True, mode="drop")
-    return idx, mask
+    return idx
 
 
 def _pack_blocks(segments, count, layout, n: int):
@@ -297,10 +297,9 @@ def _pack_blocks(segments, count, layout, n: int):
     if len(layout) == 1:
         width = layout[0][1]
         idx = jnp.broadcast_to(self_idx[:, None], (n, width))
-        mask = jnp.zeros((n, width), bool)
         local = jnp.concatenate([self_idx, jnp.array([n], jnp.int32)])
-        idx, mask = _scatter(idx, mask, local, segments, every, width)
-        return PairList((Block(None, idx, mask),), None), jnp.sort(count), count.max() > width
+        idx = _scatter(idx, local, segments, every, width)
+        return PairList((Block(None, idx),), None), jnp.sort(count), count.max() > width
     order = jnp.argsort(count, stable=True).astype(jnp.int32)
     ranked = count[order]
     rank = jnp.full((n + 1,), n, jnp.int32).at[order].set(self_idx)
@@ -310,9 +309,8 @@ def _pack_blocks(segments, count, layout, n: int):
         local = rank - start
         in_rows = (local >= 0) & (local < rows_b)
         idx = jnp.broadcast_to(rows[:, None], (rows_b, width))
-        mask = jnp.zeros((rows_b, width), bool)
-        idx, mask = _scatter(idx, mask, local, segments, in_rows, width)
-        blocks.append(Block(rows, idx, mask))
+        idx = _scatter(idx, local, segments, in_rows, width)
+        blocks.append(Block(rows, idx))
         over = over | (ranked[start + rows_b - 1] > width)
         start += rows_b
     return PairList(tuple(blocks), rank[:n]), ranked, over

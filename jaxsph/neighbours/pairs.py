@@ -19,12 +19,21 @@ class Block(NamedTuple):
     """One block of rows of the compact list (a pytree).
 
     ``rows`` [N_b]: the particle of each row (None: all particles in order); ``idx`` [N_b, K_b]
-    neighbour indices (the row's own particle for padding); ``mask`` [N_b, K_b] valid entries.
+    neighbour indices, the row's own particle for padding (no list holds a particle as its own
+    neighbour), so the valid entries, :attr:`mask`, are computed rather than stored: 4 bytes a
+    slot instead of 5, in the carry and in every copy of the lists a step makes.
     """
 
     rows: jnp.ndarray | None
     idx: jnp.ndarray
-    mask: jnp.ndarray
+
+    @property
+    def mask(self) -> jnp.ndarray:
+        """[N_b, K_b] valid entries: those that are not the row's own particle."""
+        own = self.rows
+        if own is None:
+            own = jnp.arange(self.idx.shape[-2], dtype=self.idx.dtype)
+        return self.idx != own[..., None]
 
 
 class PairList(NamedTuple):
@@ -80,12 +89,12 @@ def _in_pieces(fn, block: Block, extra):
     d = row_devices(n_b)
     if d > 1:
         rows = jnp.arange(n_b, dtype=block.idx.dtype) if block.rows is None else block.rows
-        arrays = (rows, block.idx, block.mask, *extra)
+        arrays = (rows, block.idx, *extra)
         local = split_rows(jax.tree.map(lambda x: x.reshape(d, n_b // d, *x.shape[1:]), arrays))
 
         def own(a):
-            r, idx, mask, *rest = a
-            return _pieces(fn, Block(r, idx, mask), rest)
+            r, idx, *rest = a
+            return _pieces(fn, Block(r, idx), rest)
 
         out = jax.vmap(own)(local)
         return jax.tree.map(lambda y: y.reshape(n_b, *y.shape[2:]), out)
@@ -99,14 +108,14 @@ def _pieces(fn, block: Block, extra):
         return fn(block, *extra)
     pieces = -(-n_b // ROW_CHUNK)
     rows = jnp.arange(n_b, dtype=block.idx.dtype) if block.rows is None else block.rows
-    arrays = (rows, block.idx, block.mask, *extra)
+    arrays = (rows, block.idx, *extra)
 
     def piece(p):
         start = jnp.minimum(p * ROW_CHUNK, n_b - ROW_CHUNK)
-        r, idx, mask, *rest = jax.tree.map(
+        r, idx, *rest = jax.tree.map(
             lambda x: jax.lax.dynamic_slice_in_dim(x, start, ROW_CHUNK), arrays
         )
-        return fn(Block(r, idx, mask), *rest)
+        return fn(Block(r, idx), *rest)
 
     out = jax.lax.map(piece, jnp.arange(pieces))
     overlap = pieces * ROW_CHUNK - n_b
