@@ -26,6 +26,28 @@ def test_small_capacity_run_equals_ample_capacity_run():
         np.testing.assert_allclose(np.asarray(b), np.asarray(a), rtol=0, atol=1e-12)
 
 
+def test_a_donating_run_equals_the_plain_run_through_a_redo():
+    """``advance(..., donate=True)`` writes its lists over those of the carry it is given: it
+    ends bitwise where the plain run ends (the same arithmetic, other buffers), through an
+    overflow redo that rebuilds the lists from the chunk's start, and the given lists are
+    gone while the given state stays readable."""
+    cfg = Config(dim=2, n_ngb=30, T0=0.8, thermostat=True, dt_max=5e-4)
+    sim, carry = setup_system(cfg, 20, T=0.8, vel_amp=0.2, jitter=0.3)
+    small = jaxsph.Simulation(cfg, sim.spec.grown(k_max=12), sim.n)
+
+    def start():
+        return carry._replace(nbrs=small.fresh_neighbours(carry.state))
+
+    sim_p, plain = jaxsph.advance(small, start(), 0.02)
+    given = start()
+    sim_d, donated = jaxsph.advance(small, given, 0.02, donate=True)
+    assert sim_d.spec == sim_p.spec != small.spec  # both grew, alike
+    assert all(x.is_deleted() for x in leaves(given.nbrs))
+    assert not any(x.is_deleted() for x in leaves(given.state))
+    for a, b in zip(leaves(plain), leaves(donated), strict=True):
+        np.testing.assert_array_equal(np.asarray(b), np.asarray(a))
+
+
 # --- the host loop's guarantees, on the single-run and the ensemble path --------------------
 
 STATIC = Config(dim=2, n_ngb=20, fixed_particles=True, dt_max=2e-3)

@@ -313,7 +313,7 @@ def _drive(ctx: _Context, sim: Simulation, carry: Carry, index: int) -> RunResul
     try:
         for k in range(index + 1, len(ctx.times)):
             target = float(np.asarray(ctx.times[k], dtype=ctx.dtype))
-            sim, carry = advance(sim, carry, target)
+            sim, carry = advance(sim, carry, target, donate=True)  # one copy of the lists
             write_output(ctx, k, sim, carry)
             if ctx.progress is not None:
                 ctx.progress(float(carry.state.time), int(carry.state.step), t_end)

@@ -38,8 +38,8 @@ class SingleEngine:
         self.sim = sim
         self.spec = sim.spec
 
-    def chunk_fn(self, n_steps: int):
-        return self.sim.chunk_fn(n_steps)
+    def chunk_fn(self, n_steps: int, donate: bool = False):
+        return self.sim.chunk_fn(n_steps, donate)
 
     def grown(self, out: Carry, members) -> SingleEngine:
         return SingleEngine(self.sim.grown(out.nbrs, out.state))
@@ -66,9 +66,13 @@ def run_to(
     steps_per_chunk: int | None = None,
     retries: int = 2,
     max_grows: int = 8,
+    donate: bool = False,
 ):
     """Run every member of ``carry`` to ``t_target`` with ``engine`` (see the module
     docstring); ``steps_per_chunk`` None: :func:`chunk_length` at the largest ``dt_max``.
+    ``donate``: the chunks re-use the lists of the carry they are given (an engine whose
+    ``chunk_fn`` takes ``donate``); a redo never reads the donated lists, it allocates fresh
+    ones from the chunk's start state.
     **Returns:** ``(engine, carry)``; ``engine`` may be re-sized."""
     if steps_per_chunk is None:
         steps_per_chunk = chunk_length(carry, t_target, float(np.max(np.asarray(params.dt_max))))
@@ -76,7 +80,9 @@ def run_to(
     target = np.asarray(t_target, dtype)
     redos = grows = 0
     while bool(np.any(np.asarray(carry.state.time) < target)):  # in the run's dtype
-        out = engine.chunk_fn(steps_per_chunk)(carry, params, target)
+        chunk = engine.chunk_fn(steps_per_chunk, donate=True) if donate else None
+        chunk = chunk or engine.chunk_fn(steps_per_chunk)
+        out = chunk(carry, params, target)
         trouble = np.atleast_1d(np.asarray(neighbour_trouble(out.nbrs)))
         if trouble.any():
             grows += 1

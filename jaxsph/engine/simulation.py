@@ -54,15 +54,20 @@ class Simulation:
         """This simulation (its devices too) with neighbour spec ``spec``."""
         return Simulation(self.cfg, spec, self.n, self.devices)
 
-    def chunk_fn(self, n_steps: int):
+    def chunk_fn(self, n_steps: int, donate: bool = False):
         """The jitted chunk of ``n_steps`` steps (compiled once per length); a sharded run's
-        is traced under its device mesh, so that each device sweeps its own rows."""
-        if n_steps not in self._chunks:
+        is traced under its device mesh, so that each device sweeps its own rows.
+
+        ``donate``: the chunk may write its lists over those of the carry it is given (XLA
+        buffer donation), which then cannot be used again; a run then holds one copy of its
+        lists instead of two (see :func:`advance`)."""
+        key = ("donate", n_steps) if donate else n_steps
+        if key not in self._chunks:
             chunk = make_chunk(self.step, n_steps)
             if self.devices is not None:
                 chunk = on_mesh(chunk, self.devices)
-            self._chunks[n_steps] = jax.jit(chunk)
-        return self._chunks[n_steps]
+            self._chunks[key] = _donating(chunk) if donate else jax.jit(chunk)
+        return self._chunks[key]
 
     def run_steps(self, carry: Carry, params: Params, n_steps: int) -> Carry:
         """Exactly ``n_steps`` steps (no output-time target); differentiable in ``params``.
@@ -117,6 +122,24 @@ def compiled(
     make = make_static_step if cfg.fixed_particles else make_dynamic_step
     step = make(cfg, builder, batched=True) if batched else make(cfg, builder)
     return builder, step, {}
+
+
+def _donating(chunk):
+    """``jit(chunk)`` that donates the lists of the carry it is called with (its ``lower``
+    takes the same arguments, for XLA's memory analysis)."""
+
+    def split(state, nbrs, status, params, t_target):
+        return chunk(Carry(state, nbrs, status), params, t_target)
+
+    jitted = jax.jit(split, donate_argnums=1)
+
+    def call(carry: Carry, params: Params, t_target) -> Carry:
+        return jitted(carry.state, carry.nbrs, carry.status, params, t_target)
+
+    call.lower = lambda carry, params, t_target: jitted.lower(
+        carry.state, carry.nbrs, carry.status, params, t_target
+    )
+    return call
 
 
 def _check_support(cfg: Config, h) -> None:
@@ -240,6 +263,7 @@ def advance(
     steps_per_chunk: int | None = None,
     retries: int = 2,
     max_grows: int = 8,
+    donate: bool = False,
 ):
     """Run to ``t_target`` on the host; raise :class:`~jaxsph.engine.errors.SimulationError` on
     failure.
@@ -255,12 +279,18 @@ def advance(
     ``params``: the :class:`~jaxsph.config.Params` to run with (default ``sim.cfg``'s); one
     compiled simulation serves every value, as for :func:`jaxsph.engine.ensemble.advance_ensemble`.
 
+    ``donate``: let the chunks write their neighbour lists over those of ``carry`` (XLA buffer
+    donation), so that a run holds one copy of its lists, not two (about 220 bytes per
+    particle less in 2D at N_ngb 30, docs/performance.md). ``carry.nbrs`` is then deleted:
+    use it for nothing afterwards (its state stays valid). The command-line runs donate;
+    the default keeps ``carry`` whole, e.g. to advance the same start twice.
+
     **Returns:** ``(sim, carry)``; ``sim`` may be a re-sized simulation.
     """
     dtype = carry.state.time.dtype
     params = sim.cfg.params(dtype) if params is None else jax.tree.map(_as(dtype), params)
     engine = host_loop.SingleEngine(sim)
     engine, carry = host_loop.run_to(
-        engine, carry, params, t_target, steps_per_chunk, retries, max_grows
+        engine, carry, params, t_target, steps_per_chunk, retries, max_grows, donate
     )
     return engine.sim, carry

@@ -101,10 +101,15 @@ def _status(state: State, code, bad) -> errors.Status:
 def commit_step(
     old: Carry, new_state: State, new_nbrs: Neighbours, code, bad, batched=False
 ) -> Carry:
-    """Take the new state if healthy, else keep the old one and record the failure."""
+    """Take the new state if healthy, else keep the old one and record the failure.
+
+    A failed step keeps the new lists: the run stops there, and a redo allocates fresh lists
+    from its chunk's start. So the old lists are dead once the step has updated them, and
+    XLA need not copy them through the step's branches (a third of a step's memory that
+    grows with N, docs/performance.md)."""
 
     def fail(_):
-        return old._replace(status=_status(new_state, code, bad))
+        return Carry(old.state, new_nbrs, _status(new_state, code, bad))
 
     # A step taken with a troubled neighbour list is not judged: the driver redoes the chunk
     # with a larger list, so the trouble flags must survive (and stop the scan).
