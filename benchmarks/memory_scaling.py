@@ -57,17 +57,24 @@ else:
     sim, carry = jaxsph.setup_scene(args["scene"], **args["keys"])
 jax.block_until_ready(carry)
 t_setup = time.perf_counter() - t0
+peak_setup = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
 n = sim.n
+itemsize = carry.state.pos.dtype.itemsize
 steps = args["steps"]
 dt = sim.cfg.dt_max
-# the host loop (redoes a chunk whose lists overflowed); the second advance is timed
-sim, out = jaxsph.advance(sim, carry, float(carry.state.time) + steps * dt, steps_per_chunk=steps)
+# the host loop as the command line runs it (lists donated, the start not kept; a chunk
+# whose lists overflowed is redone); the second advance is timed
+t1 = float(carry.state.time) + steps * dt
+sim, out = jaxsph.advance(sim, carry, t1, steps_per_chunk=steps, donate=True)
+del carry
 jax.block_until_ready(out)
 step0 = int(out.state.step)
 t0 = time.perf_counter()
-sim, out = jaxsph.advance(sim, out, float(out.state.time) + steps * dt, steps_per_chunk=steps)
+t2 = float(out.state.time) + steps * dt
+sim, out = jaxsph.advance(sim, out, t2, steps_per_chunk=steps, donate=True)
 jax.block_until_ready(out)
 t_step = (time.perf_counter() - t0) / max(1, int(out.state.step) - step0)
+peak_steps = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
 rebuild = jax.jit(sim.builder.rebuild)
 s = out.state
 jax.block_until_ready(rebuild(out.nbrs, s.pos, s.h))
@@ -76,9 +83,10 @@ for _ in range(3):
     jax.block_until_ready(rebuild(out.nbrs, s.pos, s.h))
 t_rebuild = (time.perf_counter() - t0) / 3
 peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
-est = memory.estimate(sim.spec, n, sim.cfg.dim, carry.state.pos.dtype.itemsize)
+est = memory.estimate(sim.spec, n, sim.cfg.dim, itemsize)
 print(json.dumps({
-    "n": n, "base": base, "peak": peak, "estimate": est.bytes, "t_setup": t_setup,
+    "n": n, "base": base, "peak": peak, "peak_setup": peak_setup, "peak_steps": peak_steps,
+    "estimate": est.bytes, "t_setup": t_setup,
     "t_step": t_step, "t_rebuild": t_rebuild, "code": int(out.status.code),
     "overflow": bool(out.nbrs.overflow), "rebuilds": int(out.nbrs.n_rebuilds),
     "compactions": int(out.nbrs.n_compactions), "slots": sim.spec.slots(n),
@@ -109,10 +117,11 @@ def main(argv=None) -> int:
     ap.add_argument("--set", action="append", default=[], help="extra scene key=value")
     args = ap.parse_args(argv)
     print(
-        "| dim | N_ngb | N | start-up GB | peak GB | (peak - start-up) / N | estimate / measured "
-        "| set-up s | s / step | rebuild / step |"
+        "| dim | N_ngb | N | start-up GB | peak GB (set-up / steps / with a rebuild) "
+        "| (peak - start-up) / N | estimate / measured | set-up s | s / step | rebuild / step |"
     )
     print("|---|---|---|---|---|---|---|---|---|---|")
+    done = []
     for n in args.n:
         keys = {"dim": args.dim, "n": n, "n_ngb": args.n_ngb, "dtype": "float32"}
         for kv in args.set:
@@ -123,12 +132,18 @@ def main(argv=None) -> int:
             print(f"| {args.dim} | {args.n_ngb:g} | {n} | failed: {r['error']} |")
             continue
         above = r["peak"] - r["base"]
+        peaks = " / ".join(f"{r[k] / 1e9:.2f}" for k in ("peak_setup", "peak_steps", "peak"))
         print(
-            f"| {args.dim} | {args.n_ngb:g} | {r['n']} | {r['base'] / 1e9:.2f} | "
-            f"{r['peak'] / 1e9:.2f} | {above / r['n']:.0f} B | {r['estimate'] / above:.2f} | "
+            f"| {args.dim} | {args.n_ngb:g} | {r['n']} | {r['base'] / 1e9:.2f} | {peaks} | "
+            f"{above / r['n']:.0f} B | {r['estimate'] / above:.2f} | "
             f"{r['t_setup']:.1f} | {r['t_step']:.3g} | {r['t_rebuild'] / r['t_step']:.1f} |",
             flush=True,
         )
+        done.append(r)
+    for a, b in zip(done, done[1:], strict=False):  # the part that grows with N
+        for key in ("peak_setup", "peak_steps", "peak"):
+            per = (b[key] - a[key]) / (b["n"] - a["n"])
+            print(f"{key}: {per:.0f} bytes per particle between N = {a['n']} and {b['n']}")
     return 0
 
 

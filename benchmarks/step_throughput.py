@@ -68,6 +68,20 @@ def pass_rates(sim, carry, params, repeat: int = 10) -> dict:
     }
 
 
+def rebuild_cost(sim, carry, step_s: float, repeat: int = 3) -> dict:
+    """One full neighbour rebuild (the cell search and the row blocks, what a step does when
+    its list is due) timed alone (best of ``repeat``), in ms and in steps of ``step_s``."""
+    rebuild = jax.jit(sim.builder.rebuild)
+    s = carry.state
+    jax.block_until_ready(rebuild(carry.nbrs, s.pos, s.h))
+    best = math.inf
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        jax.block_until_ready(rebuild(carry.nbrs, s.pos, s.h))
+        best = min(best, time.perf_counter() - t0)
+    return {"rebuild_ms": 1e3 * best, "rebuild_steps": best / step_s}
+
+
 def list_options(args) -> dict:
     """Config changes of the neighbour-list options given on the command line."""
     out = {}
@@ -119,6 +133,7 @@ def measure(args) -> dict:
         "compact_skin": cfg.compact_skin,
         "clean": clean,
     }
+    r.update(rebuild_cost(sim, out, step_s))
     if not args.no_pass_rates:
         r.update(pass_rates(sim, out, params))
     r.update(peak_memory(compiled))
@@ -157,6 +172,10 @@ def print_single(r: dict) -> None:
     print(
         f"rebuilds/100      {r['rebuilds_per_100']:.1f} cell-search rebuilds, "
         f"{r['compactions_per_100']:.1f} re-compactions (compact skin {r['compact_skin']})"
+    )
+    print(
+        f"rebuild           {r['rebuild_ms']:.1f} ms = {r['rebuild_steps']:.1f} steps "
+        "(a full cell search and row blocks, timed alone)"
     )
     mem = f"peak host RSS     {r['rss_mib']:.0f} MiB"
     if "xla_temp_mib" in r:
