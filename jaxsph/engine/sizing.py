@@ -135,6 +135,7 @@ def _fit_one_level(cfg: Config, pos, h, spec: NeighbourSpec, radius):
         if not bool(nbrs.overflow):
             return spec, nbrs
         spec = spec.grown(grid=grown_grid(spec.grid, nbrs.search))
+        del nbrs  # freed before the larger lists are built
     raise RuntimeError("could not size the neighbour list")
 
 
@@ -159,7 +160,7 @@ def initial_density(cfg: Config, pos, mass, params: Params):
 
     The h solve is :func:`solve_density`'s; the list is then rebuilt at the converged h.
     """
-    _, _, dens = solve_density(cfg, pos, mass, params.n_ngb)
+    dens = solve_density(cfg, pos, mass, params.n_ngb)[2]  # its lists freed before the fit
     spec = initial_spec(dens.h, cfg.box, cfg)  # skins: fractions of the converged mean h
     try:
         spec, nbrs = fit_neighbours(cfg, pos, dens.h, spec)
@@ -201,9 +202,14 @@ def solve_density(cfg: Config, pos, mass, n_ngb, spec: NeighbourSpec | None = No
     # the lists serve only this solve: one level (no standing list, the least memory)
     if spec is None:
         spec = one_level(initial_spec(reach, cfg.box, cfg)).grown(grid=grid)
+    nbrs = None
     for _ in range(10):
-        nbrs = builder(spec, pos.shape[0], dim).allocate(pos, reach) if reuse else None
-        if nbrs is None or bool(nbrs.overflow):
+        nbrs = None  # the last try's lists are freed before the next ones are built
+        if reuse:
+            nbrs = builder(spec, pos.shape[0], dim).allocate(pos, reach)
+            if bool(nbrs.overflow):
+                nbrs = None
+        if nbrs is None:
             spec, nbrs = fit_neighbours(cfg, pos, reach, spec)
         cap = nbrs.h_ref * (1.0 + spec.margin)
         dens = solve_h(
