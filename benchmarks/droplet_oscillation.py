@@ -1,0 +1,169 @@
+"""The n = 2 oscillation of a 2D droplet against Rayleigh–Lamb (docs/droplets.md).
+
+    python benchmarks/droplet_oscillation.py --radius 0.12 --t-end 3.2 --out runs/osc/a1.json
+    python benchmarks/droplet_oscillation.py --report runs/osc/a1.json [runs/osc/a05.json ...]
+
+A ``droplet`` at T0 = 0.8, cohesion_range 1.5, at the particle mass of the surface-tension
+runs (m = 1.235e-4: N follows from R, ``surface_tension._mass_ref``), stretched into its n = 2
+shape by ``--eps`` (x -> x (1 + ε), y -> y / (1 + ε)). At every output (``--out-every``) the
+mode amplitude (I_xx - I_yy) / (I_xx + I_yy) of the liquid
+(:func:`jaxsph.analysis.surface.mode_amplitude`) and the equimolar radius and bulk pressures
+(:func:`jaxsph.analysis.surface.laplace_pressure`). ``--report`` fits a(t) = A e^{-γt}
+cos(ωt + φ) + c from ``--t-fit`` on (:func:`jaxsph.analysis.surface.oscillation_fit`) and
+compares ω with the inviscid 2D ω² = 6 σ / ((ρ_l + ρ_v) R³) at the mean equimolar R, for the
+Laplace-fit σ (0.00750) and the mechanical σ of the thick slab (0.00792).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+
+#: σ at T0 = 0.8, λ = 1.5, m = 1.235e-4 (docs/droplets.md): Laplace fit, mechanical (thick slab)
+SIGMAS = {"laplace": 0.00750, "mechanical": 0.00792}
+
+
+def run(args):
+    import jax
+
+    jax.config.update("jax_enable_x64", True)
+    from surface_tension import _mass_ref, _n_for
+
+    import jaxsph
+    from jaxsph import scenes
+    from jaxsph.analysis.surface import laplace_pressure, mode_amplitude
+
+    m, rho_l, rho_v = _mass_ref(args.n_ref, 0.8)
+    R = args.radius
+    rho_mean = rho_v + (rho_l - rho_v) * math.pi * R**2
+    scene = scenes.get_scene("droplet")
+    params = scenes.resolve(
+        scene,
+        {
+            "radius": R,
+            "n": _n_for(m, rho_mean),
+            "cohesion_range": args.lam,
+            "alpha": args.alpha,
+            "mode_amplitude": args.eps,
+            "t_end": args.t_end,
+            "out_every": args.out_every,
+            "dtype": args.dtype,
+        },
+    )
+    setup = scene.build(params)
+    cfg = setup.config
+    sim, carry = jaxsph.setup(cfg, setup.pos, setup.mass, T=setup.T)
+    rows, started = [], time.perf_counter()
+
+    def record():
+        s = carry.state
+        pos, rho = np.asarray(s.pos), np.asarray(s.rho)
+        lap = laplace_pressure(
+            s.pos, s.rho, s.T, s.h, s.mass, cfg.box, rho_coh=s.rho_coh, a=cfg.a, b=cfg.b
+        )
+        row = {
+            "t": float(s.time),
+            "step": int(s.step),
+            "a2": mode_amplitude(pos, rho, np.asarray(s.mass), cfg.box),
+            "T_mean": float(np.mean(np.asarray(s.T))),
+            "wall_s": time.perf_counter() - started,
+        }
+        row.update({k: lap[k] for k in ("R", "delta_P", "rho_in", "rho_out")})
+        rows.append(row)
+        print(json.dumps(row), flush=True)
+        result = {
+            "radius": R,
+            "eps": args.eps,
+            "alpha": args.alpha,
+            "lam": args.lam,
+            "dtype": args.dtype,
+            "n": int(len(setup.pos)),
+            "mass": m,
+            "rho_l": rho_l,
+            "rho_v": rho_v,
+            "rows": rows,
+        }
+        out = Path(args.out)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(json.dumps(result, indent=1))  # rewritten: a cut-short run keeps its rows
+
+    record()
+    for t in np.arange(args.out_every, args.t_end + 1e-9, args.out_every):
+        sim, carry = jaxsph.advance(sim, carry, float(t))
+        record()
+
+
+def report(paths, t_fit=0.0):
+    from jaxsph.analysis.surface import oscillation_fit, rayleigh_lamb_omega
+
+    lines = [
+        "| α | R (start) | N | ε | R (equimolar) | ω measured | γ | A | "
+        + " | ".join(f"ω RL (σ {k} {v})" for k, v in SIGMAS.items())
+        + " | "
+        + " | ".join(f"ω / ω_RL ({k})" for k in SIGMAS)
+        + " |",
+        "|" + "---|" * (7 + 2 * len(SIGMAS)),
+    ]
+    out = []
+    for p in paths:
+        c = json.loads(Path(p).read_text())
+        rows = [r for r in c["rows"] if r["t"] >= t_fit - 1e-9]
+        t = np.array([r["t"] for r in rows])
+        a = np.array([r["a2"] for r in rows])
+        w, g, A, phi, off = oscillation_fit(t, a)
+        R = float(np.mean([r["R"] for r in rows]))
+        rl = {k: rayleigh_lamb_omega(s, R, c["rho_l"], c["rho_v"]) for k, s in SIGMAS.items()}
+        lines.append(
+            f"| {c['alpha']:g} | {c['radius']:g} | {c['n']} | {c['eps']:g} | {R:.4f} | "
+            f"{w:.3f} | {g:.3f} | {A:.4f} | "
+            + " | ".join(f"{v:.3f}" for v in rl.values())
+            + " | "
+            + " | ".join(f"{w / v:.3f}" for v in rl.values())
+            + " |"
+        )
+        resid = a - (A * np.exp(-g * t) * np.cos(w * t + phi) + off)
+        out.append(
+            {
+                "path": str(p),
+                "omega": w,
+                "gamma": g,
+                "A": A,
+                "offset": off,
+                "R": R,
+                "omega_rl": rl,
+                "t_span": [float(t[0]), float(t[-1])],
+                "rms_resid": float(np.sqrt(np.mean(resid**2))),
+                "wall_s": c["rows"][-1]["wall_s"],
+            }  # fmt: skip
+        )
+    print("\n".join(lines))
+    print(json.dumps(out, indent=1))
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--radius", type=float, default=0.12)
+    ap.add_argument("--eps", type=float, default=0.08, help="n = 2 stretch of the start")
+    ap.add_argument("--alpha", type=float, default=1.0)
+    ap.add_argument("--lam", type=float, default=1.5, help="cohesion_range")
+    ap.add_argument("--n-ref", type=int, default=2000, help="sets the mass, as surface_tension")
+    ap.add_argument("--t-end", type=float, default=3.2)
+    ap.add_argument("--out-every", type=float, default=0.02)
+    ap.add_argument("--dtype", default="float64")
+    ap.add_argument("--out", default="runs/osc/droplet_oscillation.json")
+    ap.add_argument("--report", nargs="+", metavar="JSON")
+    ap.add_argument("--t-fit", type=float, default=0.0, help="fit from this time on")
+    args = ap.parse_args(argv)
+    if args.report:
+        report(args.report, args.t_fit)
+    else:
+        run(args)
+
+
+if __name__ == "__main__":
+    main()
