@@ -9,8 +9,9 @@ shape by ``--eps`` (x -> x (1 + ε), y -> y / (1 + ε)). At every output (``--ou
 mode amplitude (I_xx - I_yy) / (I_xx + I_yy) of the liquid
 (:func:`jaxsph.analysis.surface.mode_amplitude`) and the equimolar radius and bulk pressures
 (:func:`jaxsph.analysis.surface.laplace_pressure`). ``--report`` fits a(t) = A e^{-γt}
-cos(ωt + φ) + c from ``--t-fit`` on (:func:`jaxsph.analysis.surface.oscillation_fit`) and
-compares ω with the inviscid 2D ω² = 6 σ / ((ρ_l + ρ_v) R³) at the mean equimolar R, for the
+cos(ωt + φ) + c over the window ``--t-fit`` (t_1, t_2)
+(:func:`jaxsph.analysis.surface.oscillation_fit`) and compares ω with the inviscid 2D
+ω² = 6 σ / ((ρ_l + ρ_v) R³) at the mean equimolar R, for the
 Laplace-fit σ (0.00750) and the mechanical σ of the thick slab (0.00792).
 """
 
@@ -98,7 +99,7 @@ def run(args):
         record()
 
 
-def report(paths, t_fit=0.0):
+def report(paths, t_fit=(0.0, math.inf)):
     from jaxsph.analysis.surface import oscillation_fit, rayleigh_lamb_omega
 
     lines = [
@@ -112,7 +113,7 @@ def report(paths, t_fit=0.0):
     out = []
     for p in paths:
         c = json.loads(Path(p).read_text())
-        rows = [r for r in c["rows"] if r["t"] >= t_fit - 1e-9]
+        rows = [r for r in c["rows"] if t_fit[0] - 1e-9 <= r["t"] <= t_fit[1] + 1e-9]
         t = np.array([r["t"] for r in rows])
         a = np.array([r["a2"] for r in rows])
         w, g, A, phi, off = oscillation_fit(t, a)
@@ -157,7 +158,9 @@ def main(argv=None):
     ap.add_argument("--dtype", default="float64")
     ap.add_argument("--out", default="runs/osc/droplet_oscillation.json")
     ap.add_argument("--report", nargs="+", metavar="JSON")
-    ap.add_argument("--t-fit", type=float, default=0.0, help="fit from this time on")
+    ap.add_argument(
+        "--t-fit", type=float, nargs=2, default=(0.0, math.inf), help="fit window (t_1, t_2)"
+    )
     args = ap.parse_args(argv)
     if args.report:
         report(args.report, args.t_fit)
