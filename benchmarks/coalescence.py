@@ -16,8 +16,9 @@ every output (``--out-every``):
   from it (|x - x_c| > R), and of the vapour.
 
 ``--report`` fits r_n ∝ t^b by least squares in log r_n against log t over
-``--fit-window`` (t_1, t_2), gives r_n(0) (the start's neck: the discs' kernels overlap) and
-the fit of r_n - r_n(0) ∝ t^b as well, and tabulates the temperatures at a few times.
+``--fit-window`` (t_1, t_2), against t - ``--t0`` (default 0), gives r_n(0) (the start's
+neck: the discs' kernels overlap) and the fit of r_n - r_n(0) ∝ t^b as well, and tabulates
+the temperatures at a few times.
 """
 
 from __future__ import annotations
@@ -114,7 +115,7 @@ def power_fit(t, r):
     return float(b), float(math.exp(lnA)), float(math.sqrt(cov[0, 0]))
 
 
-def report(paths, window, times):
+def report(paths, window, times, t0=0.0):
     for p in paths:
         c = json.loads(Path(p).read_text())
         rows = c["rows"]
@@ -124,10 +125,11 @@ def report(paths, window, times):
         print(f"\n{p}: R = {c['radius']}, κ = {c['kappa']}, α = {c['alpha']}, N = {c['n']}")
         print(f"r_n(0) = {r_n[0]:.4f}, r_n1(0) = {r_n1[0]:.4f}, r_n(end) = {r_n[-1]:.4f}")
         for name, r in (("r_n", r_n), ("r_n1", r_n1)):
-            b, A, e = power_fit(t[sel], r[sel])
-            b0, A0, e0 = power_fit(t[sel], np.maximum(r[sel] - r[0], 1e-12))
+            b, A, e = power_fit(t[sel] - t0, r[sel])
+            b0, A0, e0 = power_fit(t[sel] - t0, np.maximum(r[sel] - r[0], 1e-12))
             print(
-                f"{name} over t in [{window[0]}, {window[1]}]: b = {b:.3f} ± {e:.3f} "
+                f"{name} over t in [{window[0]}, {window[1]}], against t - {t0:g}: "
+                f"b = {b:.3f} ± {e:.3f} "
                 f"(A = {A:.4f}); {name} - {name}(0): b = {b0:.3f} ± {e0:.3f} (A = {A0:.4f})"
             )
         print("| t | r_n | r_n / R | T neck | T far liquid | T vapour | T mean |")
@@ -154,9 +156,10 @@ def main(argv=None):
     ap.add_argument("--report", nargs="+", metavar="JSON")
     ap.add_argument("--fit-window", type=float, nargs=2, default=(0.02, 0.2))
     ap.add_argument("--times", type=float, nargs="+", default=(0.0, 0.05, 0.1, 0.2, 0.5, 1.0))
+    ap.add_argument("--t0", type=float, default=0.0, help="time origin of the power law")
     args = ap.parse_args(argv)
     if args.report:
-        report(args.report, args.fit_window, args.times)
+        report(args.report, args.fit_window, args.times, args.t0)
     else:
         run(args)
 
