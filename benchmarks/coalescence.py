@@ -121,7 +121,7 @@ def report(paths, window, times, t0=0.0):
         rows = c["rows"]
         t = np.array([r["t"] for r in rows])
         r_n, r_n1 = np.array([r["r_n"] for r in rows]), np.array([r["r_n1"] for r in rows])
-        sel = (t >= window[0] - 1e-9) & (t <= window[1] + 1e-9)
+        sel = (t >= window[0] - 1e-9) & (t <= window[1] + 1e-9) & (t > t0)
         print(f"\n{p}: R = {c['radius']}, κ = {c['kappa']}, α = {c['alpha']}, N = {c['n']}")
         print(f"r_n(0) = {r_n[0]:.4f}, r_n1(0) = {r_n1[0]:.4f}, r_n(end) = {r_n[-1]:.4f}")
         for name, r in (("r_n", r_n), ("r_n1", r_n1)):
