@@ -5,8 +5,10 @@
 
 A ``droplet`` at T0 = 0.8, cohesion_range 1.5, at the particle mass of the surface-tension
 runs (m = 1.235e-4: N follows from R, ``surface_tension._mass_ref``), stretched into its n = 2
-shape by ``--eps`` (x -> x (1 + ε), y -> y / (1 + ε)). At every output (``--out-every``) the
-mode amplitude (I_xx - I_yy) / (I_xx + I_yy) of the liquid
+shape by ``--eps`` (x -> x (1 + ε), y -> y / (1 + ε)), or, with ``--kick`` A (and
+``--eps 0``), relaxed round for ``--t-relax`` and then set moving in the n = 2 flow
+v = A (x, -y) of its liquid about its centre (the time restarts at 0). At every output
+(``--out-every``) the mode amplitude (I_xx - I_yy) / (I_xx + I_yy) of the liquid
 (:func:`jaxsph.analysis.surface.mode_amplitude`) and the equimolar radius and bulk pressures
 (:func:`jaxsph.analysis.surface.laplace_pressure`). ``--report`` fits a(t) = A e^{-γt}
 cos(ωt + φ) + c over the window ``--t-fit`` (t_1, t_2)
@@ -59,6 +61,16 @@ def run(args):
     setup = scene.build(params)
     cfg = setup.config
     sim, carry = jaxsph.setup(cfg, setup.pos, setup.mass, T=setup.T)
+    if args.kick:  # relax the (round) drop, then start the mode by its flow v = A (x, -y)
+        from jaxsph.analysis.surface import droplet_centre
+
+        sim, carry = jaxsph.advance(sim, carry, args.t_relax)
+        s = carry.state
+        pos, rho = np.asarray(s.pos), np.asarray(s.rho)
+        dx = np.mod(pos - droplet_centre(pos, rho, cfg.box) + 0.5 * cfg.box, cfg.box)
+        dx -= 0.5 * cfg.box
+        vel = np.where((rho > 2.0 / 3.0)[:, None], args.kick * dx * np.array([1.0, -1.0]), 0.0)
+        sim, carry = jaxsph.setup(cfg, pos, np.asarray(s.mass), vel=vel, u=np.asarray(s.u))
     rows, started = [], time.perf_counter()
 
     def record():
@@ -80,6 +92,8 @@ def run(args):
         result = {
             "radius": R,
             "eps": args.eps,
+            "kick": args.kick,
+            "t_relax": args.t_relax if args.kick else 0.0,
             "alpha": args.alpha,
             "lam": args.lam,
             "dtype": args.dtype,
@@ -150,6 +164,14 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--radius", type=float, default=0.12)
     ap.add_argument("--eps", type=float, default=0.08, help="n = 2 stretch of the start")
+    ap.add_argument(
+        "--kick",
+        type=float,
+        default=0.0,
+        help="instead of a stretch: relax a round drop for --t-relax, then give its liquid "
+        "the n = 2 flow v = A (x, -y) about its centre (da/dt = 2A at the start)",
+    )
+    ap.add_argument("--t-relax", type=float, default=0.5)
     ap.add_argument("--alpha", type=float, default=1.0)
     ap.add_argument("--lam", type=float, default=1.5, help="cohesion_range")
     ap.add_argument("--n-ref", type=int, default=2000, help="sets the mass, as surface_tension")
