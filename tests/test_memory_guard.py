@@ -126,10 +126,11 @@ def test_ensemble_counts_every_member(slabs):
     # The guard's figure for m members, written out here from the list layout (not taken
     # from memory.estimate): the compilation's fixed part once plus the fitted factor times
     # m members' buffers, each member's counted as lists slots x 4 bytes (an int32 index per
-    # slot; the mask is computed from it), pass temporaries slots x PASS_BYTES_PER_FLOAT float64s, state
-    # N x STATE_FLOATS float64s and the one-level search the fill's figure (checked against
-    # XLA's buffer assignment above). A limit at 2.5 members' figure: three members are
-    # refused at once, and the refusal reports three members' figure and the parts.
+    # slot; the mask is computed from it), pass temporaries slots x PASS_BYTES_PER_FLOAT
+    # float64s, state N x STATE_FLOATS float64s and the one-level search the fill's figure
+    # (checked against XLA's buffer assignment above). A limit at 2.5 members' figure: three
+    # members are refused at once, and the refusal reports three members' figure and the
+    # parts.
     pos, mass = slabs
     # one level: the set-up's first lists (one level, 1.3 times the first h) then stay below
     # the limit of 2.5 final members, so the refusal is the batch's
@@ -189,6 +190,38 @@ def test_on_an_accelerator_the_limit_is_the_device_memory(monkeypatch):
     )
     monkeypatch.setattr(jax, "devices", lambda *a: [device])
     assert memory.available_bytes() == free
+
+
+def test_a_sharded_run_is_guarded_per_device(started):
+    # A run split over D devices holds a D-th of its lists, pass temporaries and state on
+    # each, and a whole search on each. Host devices share the host's memory: all D shares
+    # count, so 4 of them need more than one device (three more searches). Devices with
+    # memories of their own are checked one share against the least free memory among them.
+    sim, _ = started
+    cpu = jax.devices()[0]
+    one = memory.estimate(sim.spec, sim.n, 2, 8)
+    hosts = memory.guard(sim.cfg, sim.spec, sim.n, itemsize=8, devices=(cpu,) * 4)
+    split = one.lists + one.passes + one.state
+    factor = memory.ONE_LEVEL_PEAK_FACTOR if not sim.spec.two_level else memory.PEAK_FACTOR
+    assert hosts.bytes - one.bytes == pytest.approx(factor * 3 * one.search, abs=2)
+    share = memory.estimate(sim.spec, sim.n, 2, 8, devices=4, per_device=True)
+    assert one.bytes - share.bytes == pytest.approx(factor * 0.75 * split, abs=2)
+    # a limit between one device's figure and four host devices': refused in one line
+    limit = (one.bytes + hosts.bytes) / 2 / 1e9
+    cfg = sim.cfg.replace(memory_limit_gb=limit)
+    assert memory.guard(cfg, sim.spec, sim.n, itemsize=8).bytes == one.bytes
+    with pytest.raises(ConfigError, match=rf"^N = {sim.n} on 4 devices needs about"):
+        memory.guard(cfg, sim.spec, sim.n, itemsize=8, devices=(cpu,) * 4)
+    # accelerators: the least free memory among the run's devices is the limit
+    gpus = [
+        types.SimpleNamespace(
+            platform="gpu", memory_stats=lambda f=f: {"bytes_limit": f, "bytes_in_use": 0}
+        )
+        for f in (5 * 2**30, 3 * 2**30, 4 * 2**30)
+    ]
+    assert memory.available_bytes(gpus) == 3 * 2**30
+    with pytest.raises(ConfigError, match=r"on 4 devices needs about .* GB per device"):
+        memory.check(share._replace(bytes=4 * 2**30), None, gpus)
 
 
 def test_memory_limit_is_validated():

@@ -16,6 +16,12 @@ one level) is a fit to the measured peak resident memory above start-up (see
 docs/performance.md, "Memory per particle", for the measurements and the ratios).
 :func:`guard` is called before every fresh allocation: set-up, growth after an overflow,
 restart, ensembles (``members`` at once) and the glass builder.
+
+A run sharded over D devices (:func:`jaxsph.engine.simulation.shard`) splits its lists, pass
+temporaries and state over them and keeps the search on each (counted whole, per device). On
+accelerators, each with its own memory, the guard compares one device's share with the least
+free memory among the run's devices; host devices of the CPU share the host's memory, so
+there all D shares are counted against it.
 """
 
 from __future__ import annotations
@@ -53,7 +59,9 @@ class Estimate(NamedTuple):
     """Peak bytes above the start-up of a run's neighbour machinery and state.
 
     ``bytes``: the estimate; ``n``: particles; ``members``: runs held at once; ``search``,
-    ``lists``, ``passes``, ``state``: its parts; ``itemsize``: bytes of the run's floats.
+    ``lists``, ``passes``, ``state``: its parts (whole, not per device); ``itemsize``: bytes
+    of the run's floats; ``devices``: the devices a sharded run is split over (1: one);
+    ``per_device``: ``bytes`` is one device's share (devices with memories of their own).
     """
 
     bytes: int
@@ -64,10 +72,23 @@ class Estimate(NamedTuple):
     passes: int
     state: int
     itemsize: int
+    devices: int = 1
+    per_device: bool = False
 
 
-def estimate(spec, n: int, dim: int, itemsize: int, members: int = 1) -> Estimate:
-    """The :class:`Estimate` of a run of ``n`` particles with ``spec`` (a grid planned)."""
+def estimate(
+    spec,
+    n: int,
+    dim: int,
+    itemsize: int,
+    members: int = 1,
+    devices: int = 1,
+    per_device: bool = False,
+) -> Estimate:
+    """The :class:`Estimate` of a run of ``n`` particles with ``spec`` (a grid planned);
+    ``devices`` > 1: sharded over that many devices, ``per_device``: one device's share
+    (accelerators) rather than all of them in one memory (host devices; see the module
+    docstring)."""
     grid: Grid = spec.grid
     slots = spec.slots(n)
     if spec.split:
@@ -88,19 +109,32 @@ def estimate(spec, n: int, dim: int, itemsize: int, members: int = 1) -> Estimat
         if spec.two_level
         else (ONE_LEVEL_FIXED_BYTES, ONE_LEVEL_PEAK_FACTOR)
     )
-    total = fixed + factor * members * (search + lists + passes + state)
-    return Estimate(int(total), n, members, search, lists, passes, state, itemsize)
+    split = lists + passes + state  # divided over the devices of a sharded run
+    if devices > 1 and per_device:
+        held = search + split / devices
+    else:  # one device, or host devices sharing one memory: each keeps its own search
+        held = devices * search + split
+    total = fixed + factor * members * held
+    per_device = per_device and devices > 1
+    return Estimate(
+        int(total), n, members, search, lists, passes, state, itemsize, devices, per_device
+    )
 
 
-def available_bytes() -> int:
-    """Memory available to a new allocation: on a GPU or other accelerator the default
-    device's free memory (``jax.Device.memory_stats``), on the CPU MemAvailable of
-    /proc/meminfo (Linux), else the free physical pages (``os.sysconf``)."""
-    device = jax.devices()[0]
-    if device.platform != "cpu":
-        stats = device.memory_stats() or {}
-        if "bytes_limit" in stats:
-            return int(stats["bytes_limit"]) - int(stats.get("bytes_in_use", 0))
+def available_bytes(devices=None) -> int:
+    """Memory available to a new allocation: on a GPU or other accelerator the free memory
+    (``jax.Device.memory_stats``) of the default device, or the least among ``devices``; on
+    the CPU MemAvailable of /proc/meminfo (Linux), else the free physical pages
+    (``os.sysconf``)."""
+    devices = list(devices) if devices else [jax.devices()[0]]
+    if devices[0].platform != "cpu":
+        free = []
+        for device in devices:
+            stats = device.memory_stats() or {}
+            if "bytes_limit" in stats:
+                free.append(int(stats["bytes_limit"]) - int(stats.get("bytes_in_use", 0)))
+        if free:
+            return min(free)
     try:
         with open("/proc/meminfo") as fh:
             for line in fh:
@@ -115,29 +149,39 @@ def _gb(x: float) -> str:
     return f"{x / _GB:.3g} GB"
 
 
-def check(est: Estimate, limit_gb: float | None = None) -> Estimate:
+def check(est: Estimate, limit_gb: float | None = None, devices=None) -> Estimate:
     """Raise a one-line :class:`~jaxsph.config.ConfigError` when ``est`` exceeds
-    ``limit_gb`` (None: :func:`available_bytes`); return ``est`` otherwise."""
-    limit = available_bytes() if limit_gb is None else limit_gb * _GB
+    ``limit_gb`` (None: :func:`available_bytes` of ``devices``; per device for an estimate
+    of one device's share); return ``est`` otherwise."""
+    limit = available_bytes(devices) if limit_gb is None else limit_gb * _GB
     if est.bytes <= limit:
         return est
     have = "available" if limit_gb is None else "allowed by memory_limit_gb"
     who = f"N = {est.n}" if est.members == 1 else f"{est.members} members of N = {est.n}"
+    if est.devices > 1:
+        who += f" on {est.devices} devices"
+        have += " per device" if est.per_device else ""
     float32 = ", float32" if est.itemsize > 4 else ""
+    each = " per device" if est.per_device else ""
     raise ConfigError(
-        f"{who} needs about {_gb(est.bytes)} (neighbour search {_gb(est.search)}, lists "
+        f"{who} needs about {_gb(est.bytes)}{each} (neighbour search {_gb(est.search)}, lists "
         f"{_gb(est.lists)}, passes {_gb(est.passes)}, state {_gb(est.state)}), "
         f"{_gb(limit)} {have}: use fewer particles, a smaller n_ngb{float32}"
         f"{' or fewer members' if est.members > 1 else ''} or set memory_limit_gb"
     )
 
 
-def guard(cfg, spec, n: int, members: int = 1, itemsize: int | None = None) -> Estimate:
+def guard(
+    cfg, spec, n: int, members: int = 1, itemsize: int | None = None, devices=None
+) -> Estimate:
     """:func:`check` of a run with ``spec`` against ``cfg.memory_limit_gb``; call before
-    every fresh allocation."""
+    every fresh allocation. ``devices``: those of a sharded run (None: one device)."""
     if itemsize is None:
         itemsize = run_dtype().itemsize
-    return check(estimate(spec, n, cfg.dim, itemsize, members), cfg.memory_limit_gb)
+    d = len(devices) if devices else 1
+    own = d > 1 and devices[0].platform != "cpu"
+    est = estimate(spec, n, cfg.dim, itemsize, members, d, own)
+    return check(est, cfg.memory_limit_gb, devices)
 
 
 def search_estimate(pos, spec, dim: int, dtype) -> Estimate:
@@ -150,10 +194,11 @@ def check_search(est: Estimate, limit_gb: float | None = None) -> Estimate:
     return check(est, limit_gb)
 
 
-def guard_search(cfg, pos, spec, members: int = 1) -> Estimate:
-    """:func:`guard` for ``members`` runs of the particles at ``pos`` in their float type."""
+def guard_search(cfg, pos, spec, members: int = 1, devices=None) -> Estimate:
+    """:func:`guard` for ``members`` runs of the particles at ``pos`` in their float type
+    (``devices``: those of a sharded run)."""
     n, itemsize = int(pos.shape[0]), np.dtype(pos.dtype).itemsize
-    return guard(cfg, spec, n, members, itemsize)
+    return guard(cfg, spec, n, members, itemsize, devices)
 
 
 def bytes_per_particle(est: Estimate) -> float:

@@ -100,7 +100,7 @@ class Simulation:
     def fresh_neighbours(self, state: State) -> Neighbours:
         """A new allocation at ``state`` (refused if it cannot fit in memory); a sharded
         run's is split over its devices like the rest of its carry."""
-        guard_search(self.cfg, state.pos, self.spec)
+        guard_search(self.cfg, state.pos, self.spec, devices=self.devices)
         if self.devices is None:
             return self.builder.allocate(state.pos, state.h)
         if "allocate" not in self._chunks:
