@@ -27,8 +27,6 @@ import math
 import time
 from pathlib import Path
 
-import numpy as np
-
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -49,7 +47,7 @@ def main(argv=None):
 
     import jaxsph
     from jaxsph import check, scenes
-    from jaxsph.analysis.surface import _radial, laplace_pressure
+    from jaxsph.analysis.surface import laplace_pressure
 
     m, rho_l, rho_v = _mass_ref(args.n_ref, 0.8)
     R0 = args.radius
@@ -67,9 +65,7 @@ def main(argv=None):
     lap = laplace_pressure(
         s.pos, s.rho, s.T, s.h, s.mass, cfg.box, rho_coh=s.rho_coh, a=cfg.a, b=cfg.b
     )
-    r = _radial(np.asarray(s.pos), lap["x_c"], cfg.box)
-    inside = jnp.asarray(r < lap["R"] - lap["cut_in"])
-    outside = jnp.asarray(r > lap["R"] + lap["cut_out"])
+    inside, outside = jnp.asarray(lap["inside"]), jnp.asarray(lap["outside"])
     result = {
         "n": int(len(setup.pos)),
         "radius": R0,

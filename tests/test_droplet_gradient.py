@@ -3,12 +3,11 @@ reverse mode through a short rollout, against central differences (docs/droplets
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 import pytest
 
 import jaxsph
 from jaxsph import check, scenes
-from jaxsph.analysis.surface import _radial, laplace_pressure
+from jaxsph.analysis.surface import laplace_pressure
 
 
 @pytest.mark.slow
@@ -29,9 +28,7 @@ def test_laplace_pressure_gradient_in_a_matches_central_differences():
     lap = laplace_pressure(
         s.pos, s.rho, s.T, s.h, s.mass, cfg.box, rho_coh=s.rho_coh, a=cfg.a, b=cfg.b
     )
-    r = _radial(np.asarray(s.pos), lap["x_c"], cfg.box)
-    inside = jnp.asarray(r < lap["R"] - lap["cut_in"])
-    outside = jnp.asarray(r > lap["R"] + lap["cut_out"])
+    inside, outside = jnp.asarray(lap["inside"]), jnp.asarray(lap["outside"])
     assert int(inside.sum()) > 20 and int(outside.sum()) > 20
     p0 = sim.cfg.params()
 

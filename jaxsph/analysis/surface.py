@@ -213,7 +213,8 @@ def laplace_pressure(
 
     **Returns:** dict of floats: ``R``, ``P_in``, ``P_out`` (medians), ``delta_P``,
     ``rho_in``, ``rho_out`` (median densities), ``n_in``, ``n_out`` (bulk counts),
-    ``cut_in``, ``cut_out`` and the centre ``x_c`` (array).
+    ``cut_in``, ``cut_out``, the centre ``x_c`` (array) and the bulk particles ``inside``
+    and ``outside`` (boolean arrays [N]).
     """
     pos = np.asarray(pos, dtype=np.float64)
     rho, T, h, mass = (np.asarray(v, dtype=np.float64) for v in (rho, T, h, mass))
@@ -246,6 +247,7 @@ def laplace_pressure(
     out["delta_P"] = out["P_in"] - out["P_out"]
     out["R"] = R
     out["x_c"] = centre
+    out["inside"], out["outside"] = inside, outside
     return out
 
 
