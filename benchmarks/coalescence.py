@@ -26,7 +26,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import time
 from pathlib import Path
 
 import numpy as np
@@ -36,46 +35,29 @@ def run(args):
     import jax
 
     jax.config.update("jax_enable_x64", True)
-    from surface_tension import _mass_ref, _n_for
+    from surface_tension import droplet_start, record_run
 
     import jaxsph
-    from jaxsph import scenes
     from jaxsph.analysis.surface import droplet_centre, neck_radius
 
-    m, rho_l, rho_v = _mass_ref(args.n_ref, 0.8)
     R = args.radius
-    rho_mean = rho_v + (rho_l - rho_v) * 2.0 * math.pi * R**2
-    scene = scenes.get_scene("coalescence")
-    params = scenes.resolve(
-        scene,
-        {
-            "radius": R,
-            "n": _n_for(m, rho_mean),
-            "cohesion_range": args.lam,
-            "kappa": args.kappa,
-            "alpha": args.alpha,
-            "t_end": args.t_end,
-            "out_every": args.out_every,
-        },
+    keys = {"cohesion_range": args.lam, "kappa": args.kappa, "alpha": args.alpha}
+    setup, m, rho_l, _ = droplet_start(
+        "coalescence", R, args.n_ref, drops=2, t_end=args.t_end, out_every=args.out_every, **keys
     )
-    setup = scene.build(params)
     cfg = setup.config
     sim, carry = jaxsph.setup(cfg, setup.pos, setup.mass, T=setup.T)
     step_l = (m / rho_l) ** 0.5
-    rows, started = [], time.perf_counter()
     rho_t = 2.0 / 3.0
 
-    def record():
-        s = carry.state
+    def measure(s):
         pos, rho = np.asarray(s.pos), np.asarray(s.rho)
         mass, T = np.asarray(s.mass), np.asarray(s.T)
         c = droplet_centre(pos, rho, cfg.box, rho_t)
         dx = np.abs(np.mod(pos[:, 0] - c[0] + 0.5 * cfg.box, cfg.box) - 0.5 * cfg.box)
         liq = rho > rho_t
         neck, far = liq & (dx < 2.0 * step_l), liq & (dx > R)
-        row = {
-            "t": float(s.time),
-            "step": int(s.step),
+        return {
             "r_n": neck_radius(pos, rho, mass, cfg.box, x_neck=float(c[0])),
             "r_n1": neck_radius(pos, rho, mass, cfg.box, x_neck=float(c[0]), half_width=step_l),
             "T_neck": float(np.mean(T[neck])) if neck.any() else float("nan"),
@@ -83,29 +65,11 @@ def run(args):
             "T_far": float(np.mean(T[far])) if far.any() else float("nan"),
             "T_vap": float(np.mean(T[~liq])),
             "T_mean": float(np.mean(T)),
-            "wall_s": time.perf_counter() - started,
         }
-        rows.append(row)
-        print(json.dumps(row), flush=True)
-        result = {
-            "radius": R,
-            "kappa": args.kappa,
-            "alpha": args.alpha,
-            "lam": args.lam,
-            "n": int(len(setup.pos)),
-            "mass": m,
-            "rho_l": rho_l,
-            "step_l": step_l,
-            "rows": rows,
-        }
-        out = Path(args.out)
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(json.dumps(result, indent=1))  # rewritten: a cut-short run keeps its rows
 
-    record()
-    for t in np.arange(args.out_every, args.t_end + 1e-9, args.out_every):
-        sim, carry = jaxsph.advance(sim, carry, float(t))
-        record()
+    meta = {"radius": R, "kappa": args.kappa, "alpha": args.alpha, "lam": args.lam}
+    meta.update({"n": int(len(setup.pos)), "mass": m, "rho_l": rho_l, "step_l": step_l})
+    record_run(sim, carry, args.t_end, args.out_every, measure, args.out, meta)
 
 
 def power_fit(t, r):

@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import time
 from pathlib import Path
 
@@ -43,20 +42,14 @@ def main(argv=None):
 
     jax.config.update("jax_enable_x64", True)
     import jax.numpy as jnp
-    from surface_tension import _mass_ref, _n_for
+    from surface_tension import droplet_start
 
     import jaxsph
-    from jaxsph import check, scenes
+    from jaxsph import check
     from jaxsph.analysis.surface import laplace_pressure
 
-    m, rho_l, rho_v = _mass_ref(args.n_ref, 0.8)
     R0 = args.radius
-    rho_mean = rho_v + (rho_l - rho_v) * math.pi * R0**2
-    scene = scenes.get_scene("droplet")
-    params = scenes.resolve(
-        scene, {"radius": R0, "n": _n_for(m, rho_mean), "cohesion_range": args.lam}
-    )
-    setup = scene.build(params)
+    setup = droplet_start("droplet", R0, args.n_ref, cohesion_range=args.lam)[0]
     cfg = setup.config
     sim, carry = jaxsph.setup(cfg, setup.pos, setup.mass, T=setup.T)
     t0 = time.perf_counter()

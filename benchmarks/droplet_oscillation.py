@@ -22,7 +22,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import time
 from pathlib import Path
 
 import numpy as np
@@ -35,30 +34,17 @@ def run(args):
     import jax
 
     jax.config.update("jax_enable_x64", True)
-    from surface_tension import _mass_ref, _n_for
+    from surface_tension import droplet_start, record_run
 
     import jaxsph
-    from jaxsph import scenes
     from jaxsph.analysis.surface import laplace_pressure, mode_amplitude
 
-    m, rho_l, rho_v = _mass_ref(args.n_ref, 0.8)
     R = args.radius
-    rho_mean = rho_v + (rho_l - rho_v) * math.pi * R**2
-    scene = scenes.get_scene("droplet")
-    params = scenes.resolve(
-        scene,
-        {
-            "radius": R,
-            "n": _n_for(m, rho_mean),
-            "cohesion_range": args.lam,
-            "alpha": args.alpha,
-            "mode_amplitude": args.eps,
-            "t_end": args.t_end,
-            "out_every": args.out_every,
-            "dtype": args.dtype,
-        },
-    )
-    setup = scene.build(params)
+    keys = {"cohesion_range": args.lam, "alpha": args.alpha, "mode_amplitude": args.eps}
+    setup, m, rho_l, rho_v = droplet_start(
+        "droplet", R, args.n_ref, t_end=args.t_end, out_every=args.out_every,
+        dtype=args.dtype, **keys,
+    )  # fmt: skip
     cfg = setup.config
     sim, carry = jaxsph.setup(cfg, setup.pos, setup.mass, T=setup.T)
     if args.kick:  # relax the (round) drop, then start the mode by its flow v = A (x, -y)
@@ -71,46 +57,24 @@ def run(args):
         dx -= 0.5 * cfg.box
         vel = np.where((rho > 2.0 / 3.0)[:, None], args.kick * dx * np.array([1.0, -1.0]), 0.0)
         sim, carry = jaxsph.setup(cfg, pos, np.asarray(s.mass), vel=vel, u=np.asarray(s.u))
-    rows, started = [], time.perf_counter()
 
-    def record():
-        s = carry.state
+    def measure(s):
         pos, rho = np.asarray(s.pos), np.asarray(s.rho)
         lap = laplace_pressure(
             s.pos, s.rho, s.T, s.h, s.mass, cfg.box, rho_coh=s.rho_coh, a=cfg.a, b=cfg.b
         )
         row = {
-            "t": float(s.time),
-            "step": int(s.step),
             "a2": mode_amplitude(pos, rho, np.asarray(s.mass), cfg.box),
             "T_mean": float(np.mean(np.asarray(s.T))),
-            "wall_s": time.perf_counter() - started,
         }
         row.update({k: lap[k] for k in ("R", "delta_P", "rho_in", "rho_out")})
-        rows.append(row)
-        print(json.dumps(row), flush=True)
-        result = {
-            "radius": R,
-            "eps": args.eps,
-            "kick": args.kick,
-            "t_relax": args.t_relax if args.kick else 0.0,
-            "alpha": args.alpha,
-            "lam": args.lam,
-            "dtype": args.dtype,
-            "n": int(len(setup.pos)),
-            "mass": m,
-            "rho_l": rho_l,
-            "rho_v": rho_v,
-            "rows": rows,
-        }
-        out = Path(args.out)
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(json.dumps(result, indent=1))  # rewritten: a cut-short run keeps its rows
+        return row
 
-    record()
-    for t in np.arange(args.out_every, args.t_end + 1e-9, args.out_every):
-        sim, carry = jaxsph.advance(sim, carry, float(t))
-        record()
+    meta = {"radius": R, "eps": args.eps, "kick": args.kick}
+    meta.update({"t_relax": args.t_relax if args.kick else 0.0, "alpha": args.alpha})
+    meta.update({"lam": args.lam, "dtype": args.dtype, "n": int(len(setup.pos)), "mass": m})
+    meta.update({"rho_l": rho_l, "rho_v": rho_v})
+    record_run(sim, carry, args.t_end, args.out_every, measure, args.out, meta)
 
 
 def report(paths, t_fit=(0.0, math.inf)):

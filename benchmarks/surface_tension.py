@@ -49,6 +49,45 @@ def _n_for(m, rho_mean):
     return int(round(rho_mean / m))
 
 
+def droplet_start(name, radius, n_ref=2000, drops=1, **keys):
+    """The ``name`` scene ("droplet", or "coalescence" with ``drops`` = 2) of 2D discs of
+    ``radius`` at the particle mass of the reference droplet (:func:`_mass_ref` at T0 = 0.8,
+    so N follows from R), with scene ``keys``: (setup, m, rho_l, rho_v)."""
+    from jaxsph import scenes
+
+    m, rho_l, rho_v = _mass_ref(n_ref, 0.8)
+    rho_mean = rho_v + (rho_l - rho_v) * drops * math.pi * radius**2
+    scene = scenes.get_scene(name)
+    params = scenes.resolve(scene, {"radius": radius, "n": _n_for(m, rho_mean), **keys})
+    return scene.build(params), m, rho_l, rho_v
+
+
+def record_run(sim, carry, t_end, out_every, measure, out, meta):
+    """Advance to ``t_end``, measuring at t = 0 and every ``out_every``: each row (t, step,
+    ``measure(state)``, wall time) is printed and the rows are written with ``meta`` to the
+    JSON file ``out``, rewritten at every output so that a cut-short run keeps its rows.
+    **Returns:** (sim, carry, rows)."""
+    import jaxsph
+
+    rows, started = [], time.perf_counter()
+
+    def record(c):
+        s = c.state
+        row = {"t": float(s.time), "step": int(s.step), **measure(s)}
+        row["wall_s"] = time.perf_counter() - started
+        rows.append(row)
+        print(json.dumps(row), flush=True)
+        path = Path(out)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps({**meta, "rows": rows}, indent=1))
+
+    record(carry)
+    for t in np.arange(out_every, t_end + 1e-9, out_every):
+        sim, carry = jaxsph.advance(sim, carry, float(t))
+        record(carry)
+    return sim, carry, rows
+
+
 def run_case(case, args):
     import jax
 
