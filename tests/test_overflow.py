@@ -46,6 +46,12 @@ def test_a_donating_run_equals_the_plain_run_through_a_redo():
     assert not any(x.is_deleted() for x in leaves(given.state))
     for a, b in zip(leaves(plain), leaves(donated), strict=True):
         np.testing.assert_array_equal(np.asarray(b), np.asarray(a))
+    # the set-up's own carry, whose lists share arrays with each other and with its state
+    # (positions and h of reference): each shared array is passed once, copied
+    _, plain = jaxsph.advance(sim, carry, 0.01)
+    _, donated = jaxsph.advance(sim, carry, 0.01, donate=True)
+    for a, b in zip(leaves(plain), leaves(donated), strict=True):
+        np.testing.assert_array_equal(np.asarray(b), np.asarray(a))
 
 
 # --- the host loop's guarantees, on the single-run and the ensemble path --------------------

@@ -134,12 +134,41 @@ def _donating(chunk):
     jitted = jax.jit(split, donate_argnums=1)
 
     def call(carry: Carry, params: Params, t_target) -> Carry:
-        return jitted(carry.state, carry.nbrs, carry.status, params, t_target)
+        nbrs = _unshared(carry.nbrs, (carry.state, carry.status, params, t_target))
+        return jitted(carry.state, nbrs, carry.status, params, t_target)
 
     call.lower = lambda carry, params, t_target: jitted.lower(
         carry.state, carry.nbrs, carry.status, params, t_target
     )
     return call
+
+
+def _buffers(x):
+    """The device buffers of array ``x`` (None for a non-array)."""
+    if not isinstance(x, jax.Array):
+        return None
+    try:
+        return tuple(s.data.unsafe_buffer_pointer() for s in x.addressable_shards)
+    except Exception:  # a backend without raw pointers: the array itself
+        return id(x)
+
+
+def _unshared(nbrs, others):
+    """``nbrs`` with a copy of every array whose buffer another leaf (of ``nbrs`` or of
+    ``others``) holds too: a donated buffer must be passed once (a fresh list's positions
+    and smoothing lengths of reference are often the state's own arrays)."""
+    seen = {b for x in jax.tree.leaves(others) if (b := _buffers(x)) is not None}
+
+    def own(x):
+        key = _buffers(x)
+        if key is None:
+            return x
+        if key in seen:
+            return jnp.copy(x)
+        seen.add(key)
+        return x
+
+    return jax.tree.map(own, nbrs)
 
 
 def _check_support(cfg: Config, h) -> None:
