@@ -26,6 +26,7 @@ import jax
 import numpy as np
 
 from jaxsph.engine import errors
+from jaxsph.engine.placement import on_host
 from jaxsph.engine.step import Carry, neighbour_trouble
 
 
@@ -94,7 +95,7 @@ def run_to(
             carry = carry._replace(nbrs=engine.fresh_neighbours(carry))
             continue
         for b in np.flatnonzero(codes):
-            status = _member(out, int(b), engine.batched).status
+            status = on_host(_member(out, int(b), engine.batched).status)
             _named(engine, int(b), lambda s=status: errors.raise_if_failed(s))
         carry = out
     return engine, carry

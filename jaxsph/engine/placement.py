@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import jax
 import numpy as np
+from jax.experimental import multihost_utils
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from jaxsph.config import ConfigError
@@ -51,7 +52,8 @@ def on_mesh(fn, devices):
 def place_particles(tree, devices):
     """``tree`` on ``devices``: every array whose first axis the device count divides is
     split along it (per-particle fields, list blocks of a row count that is a multiple of D),
-    the rest (scalars, small tables) is replicated on every device."""
+    the rest (scalars, small tables) is replicated on every device. Over the devices of
+    several processes (``jax.distributed``), each process places its own devices' shards."""
     mesh = particle_mesh(devices)
     split = NamedSharding(mesh, PartitionSpec("particles"))
     whole = NamedSharding(mesh, PartitionSpec())
@@ -61,9 +63,29 @@ def place_particles(tree, devices):
         if not hasattr(x, "shape"):
             return x
         divisible = np.ndim(x) >= 1 and x.shape[0] >= d and x.shape[0] % d == 0
-        return jax.device_put(x, split if divisible else whole)
+        sharding = split if divisible else whole
+        if not sharding.is_fully_addressable and getattr(x, "is_fully_addressable", True):
+            # devices of other processes too: each process fills its own devices' shards
+            # from its copy of the array (every process must hold the same one)
+            host = np.asarray(x)
+            return jax.make_array_from_callback(host.shape, sharding, lambda i: host[i])
+        return jax.device_put(x, sharding)
 
     return jax.tree.map(put, tree)
 
 
-__all__ = ["on_mesh", "particle_mesh", "pick_devices", "place_particles"]
+def on_host(tree):
+    """``tree`` readable on this host: an array split over devices of other processes too
+    (a sharded run under ``jax.distributed``) is gathered from all of them
+    (``multihost_utils.process_allgather``, which every process must call alike), every other
+    leaf is returned as it is."""
+
+    def get(x):
+        if isinstance(x, jax.Array) and not (x.is_fully_addressable or x.is_fully_replicated):
+            return multihost_utils.process_allgather(x, tiled=True)
+        return x
+
+    return jax.tree.map(get, tree)
+
+
+__all__ = ["on_host", "on_mesh", "particle_mesh", "pick_devices", "place_particles"]

@@ -18,7 +18,7 @@ from jaxsph.config import Config, ConfigError, Params, run_dtype
 from jaxsph.core.state import State
 from jaxsph.engine import errors, host_loop
 from jaxsph.engine.memory import guard_search
-from jaxsph.engine.placement import on_mesh, pick_devices, place_particles
+from jaxsph.engine.placement import on_host, on_mesh, pick_devices, place_particles
 from jaxsph.engine.scan import make_chunk
 from jaxsph.engine.sizing import builder as shared_builder
 from jaxsph.engine.sizing import grown_spec, initial_density, widened_spec
@@ -75,6 +75,9 @@ class Simulation:
 
     def grown(self, nbrs: Neighbours, state: State) -> Simulation:
         """A simulation with a larger neighbour spec after ``nbrs`` reported trouble."""
+        read = on_host((nbrs.counts, nbrs.short_counts, nbrs.search, state.pos, state.h))
+        nbrs = nbrs._replace(counts=read[0], short_counts=read[1], search=read[2])
+        state = state._replace(pos=read[3], h=read[4])
         return self._like(grown_spec(self.cfg, self.spec, nbrs, state))
 
     def regrown(self, out: Carry, start: Carry) -> tuple[Simulation, Carry]:
