@@ -1,6 +1,7 @@
 """Ensembles sharded over devices: members equal their unsharded runs on 4 forced host devices
 and across two processes joined by ``jax.distributed``; one run sharded over 4 forced host
-devices equals its single-device run, gradients included.
+devices equals its single-device run, gradients included, and so does one run sharded over
+two processes.
 
 XLA takes ``--xla_force_host_platform_device_count`` only when JAX initialises, so each case
 runs ``tests/sharded_ensemble_run.py`` in a fresh process; that script compares inside its own
@@ -20,6 +21,7 @@ import pytest
 
 SCRIPT = Path(__file__).with_name("sharded_ensemble_run.py")
 SINGLE = Path(__file__).with_name("sharded_single_run.py")
+TWO = Path(__file__).with_name("two_process_run.py")
 #: Members equal their unsharded runs to 1e-12 (float64): each device runs the same per-member
 #: arithmetic on its block; only XLA's vectorisation over a different member count differs
 #: (measured <= 1.3e-15 over 20 adaptive steps).
@@ -179,3 +181,36 @@ def test_sharded_run_chunk_lowers_for_cuda(single):
     calls, dtypes = _audit(text)
     assert calls <= GPU_CUSTOM_CALLS and "callback" not in text
     assert dtypes <= GPU_DTYPES and "f64" in dtypes
+
+
+@pytest.mark.slow  # two jax.distributed processes and a reference process, ~3 min
+def test_sharded_run_over_two_processes_equals_one_device(tmp_path, request):
+    """One run sharded over two processes joined by ``jax.distributed`` (gloo CPU
+    collectives), two forced devices each, equals the one-process, one-device run within
+    1e-12 (float64; as on one host, only the order of XLA's partitioned sums differs:
+    measured 1.5e-14): 32 steps of the 2D run with thermostat, conduction and viscosity
+    through 3 neighbour rebuilds, and a list too narrow for its start whose overflow both
+    processes redo alike; a run that fails at its first step stops with the same error."""
+    with socket.socket() as s:
+        s.bind(("localhost", 0))
+        port = s.getsockname()[1]
+    cache = request.config.cache.mkdir("xla")
+    ref, got = tmp_path / "one.npz", tmp_path / "two.npz"
+    procs = [_run("reference", ref, cache, script=TWO)]
+    procs += [_run("process", pid, port, got, cache, script=TWO) for pid in (0, 1)]
+    for p in procs:
+        _wait(p)
+    ref, got = np.load(ref), np.load(got)
+    for case in ("run", "overflow"):
+        assert int(ref[f"{case}.devices"]) == 1 and int(got[f"{case}.devices"]) == 4
+        for key in ("step", "rebuilds", "k_max"):
+            assert int(got[f"{case}.{key}"]) == int(ref[f"{case}.{key}"]), (case, key)
+        for key in ("pos", "vel", "u", "rho", "h", "T", "time"):
+            x, y = got[f"{case}.{key}"], ref[f"{case}.{key}"]
+            assert x.shape == y.shape
+            scale = max(1.0, float(np.max(np.abs(y))))
+            assert float(np.max(np.abs(x - y))) <= TOL * scale, (case, key)
+    assert int(ref["run.step"]) > 20 and int(ref["run.rebuilds"]) >= 1
+    assert int(ref["overflow.k_max"]) > 8  # the redo happened
+    assert str(got["failure"]) == str(ref["failure"])
+    assert "run stopped at step 1" in str(ref["failure"])
