@@ -61,16 +61,14 @@ def start(narrow: bool):
     return sim, carry
 
 
-def host(x) -> np.ndarray:
-    """Every element of ``x`` on this host (gathered from both processes where split)."""
-    if x.is_fully_addressable or x.is_fully_replicated:
-        return np.asarray(x)
-    return np.asarray(multihost_utils.process_allgather(x, tiled=True))
-
-
 def result(name, sim, carry) -> dict:
-    out = {f"{name}.{k}": host(getattr(carry.state, k)) for k in FIELDS}
-    out[f"{name}.rebuilds"] = host(carry.nbrs.n_rebuilds)
+    """The end state on this host: a sharded one gathered from both processes as
+    docs/devices.md tells users to (``process_allgather`` of the whole state, in each)."""
+    state, nbrs = carry.state, carry.nbrs
+    if sim.devices is not None:
+        state, nbrs = multihost_utils.process_allgather((state, nbrs), tiled=True)
+    out = {f"{name}.{k}": np.asarray(getattr(state, k)) for k in FIELDS}
+    out[f"{name}.rebuilds"] = np.asarray(nbrs.n_rebuilds)
     out[f"{name}.k_max"] = np.asarray(sim.spec.k_max)
     out[f"{name}.devices"] = np.asarray(1 if sim.devices is None else len(sim.devices))
     return out
