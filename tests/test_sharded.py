@@ -183,7 +183,7 @@ def test_sharded_run_chunk_lowers_for_cuda(single):
     assert dtypes <= GPU_DTYPES and "f64" in dtypes
 
 
-@pytest.mark.slow  # two jax.distributed processes and a reference process, ~3 min
+@pytest.mark.slow  # a reference process, then two jax.distributed processes, ~4 min
 def test_sharded_run_over_two_processes_equals_one_device(tmp_path, request):
     """One run sharded over two processes joined by ``jax.distributed`` (gloo CPU
     collectives), two forced devices each, equals the one-process, one-device run within
@@ -196,10 +196,12 @@ def test_sharded_run_over_two_processes_equals_one_device(tmp_path, request):
         port = s.getsockname()[1]
     cache = request.config.cache.mkdir("xla")
     ref, got = tmp_path / "one.npz", tmp_path / "two.npz"
-    procs = [_run("reference", ref, cache, script=TWO)]
-    procs += [_run("process", pid, port, got, cache, script=TWO) for pid in (0, 1)]
-    for p in procs:
-        _wait(p)
+    _wait(_run("reference", ref, cache, script=TWO))
+    # no compilation cache for the two: a process that found a program there would run ahead
+    # of its peer compiling it, and gloo gives up waiting for a peer after 30 s
+    procs = [_run("process", pid, port, got, script=TWO) for pid in (0, 1)]
+    outs = [p.communicate(timeout=900)[0] for p in procs]
+    assert [p.returncode for p in procs] == [0, 0], "\n----\n".join(o[-3000:] for o in outs)
     ref, got = np.load(ref), np.load(got)
     for case in ("run", "overflow"):
         assert int(ref[f"{case}.devices"]) == 1 and int(got[f"{case}.devices"]) == 4

@@ -7,6 +7,8 @@
         process ID of 2 (CPU collectives over gloo, coordinator on localhost:PORT), 2 forced
         host devices each; each case sharded over all 4 devices (``jaxsph.shard``) and
         advanced; the state gathered from both processes, and process 0 writes it to OUT.npz.
+        The test passes no CACHE here: a process that finds a compiled program in the cache
+        runs ahead of its peer compiling it, and gloo stops waiting for a peer after 30 s.
 
 Cases: "run", 2D with thermostat, conduction and viscosity (400 particles), through at least
 one neighbour rebuild; "overflow", the same start with a list too narrow for it, whose first
