@@ -78,7 +78,8 @@ def test_two_processes_equal_one_process(local, tmp_path):
         s.bind(("localhost", 0))
         port = s.getsockname()[1]
     out = tmp_path / "two.npz"
-    procs = [_run("process", pid, port, out, local[2]) for pid in (0, 1)]
+    # no compilation cache for the two (see the two-process single run below)
+    procs = [_run("process", pid, port, out) for pid in (0, 1)]
     for p in procs:
         _wait(p)
     got, ref = np.load(out), np.load(str(local[0]).replace(".json", ".npz"))
