@@ -40,7 +40,9 @@ class SingleEngine:
         self.spec = sim.spec
 
     def chunk_fn(self, n_steps: int, donate: bool = False):
-        return self.sim.chunk_fn(n_steps, donate)
+        if donate:
+            return self.sim.chunk_fn(n_steps, donate=True)
+        return self.sim.chunk_fn(n_steps)
 
     def grown(self, out: Carry, members) -> SingleEngine:
         return SingleEngine(self.sim.grown(out.nbrs, out.state))
