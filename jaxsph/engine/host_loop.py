@@ -83,8 +83,10 @@ def run_to(
     target = np.asarray(t_target, dtype)
     redos = grows = 0
     while bool(np.any(np.asarray(carry.state.time) < target)):  # in the run's dtype
-        chunk = engine.chunk_fn(steps_per_chunk, donate=True) if donate else None
-        chunk = chunk or engine.chunk_fn(steps_per_chunk)
+        if donate:
+            chunk = engine.chunk_fn(steps_per_chunk, donate=True)
+        else:
+            chunk = engine.chunk_fn(steps_per_chunk)
         out = chunk(carry, params, target)
         trouble = np.atleast_1d(np.asarray(neighbour_trouble(out.nbrs)))
         if trouble.any():
