@@ -75,27 +75,31 @@ sim, out = jaxsph.advance(sim, out, t2, steps_per_chunk=steps, donate=True)
 jax.block_until_ready(out)
 t_step = (time.perf_counter() - t0) / max(1, int(out.state.step) - step0)
 peak_steps = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
-rebuild = jax.jit(sim.builder.rebuild)
-s = out.state
-jax.block_until_ready(rebuild(out.nbrs, s.pos, s.h))
+counts = {"code": int(out.status.code), "overflow": bool(out.nbrs.overflow),
+          "rebuilds": int(out.nbrs.n_rebuilds), "compactions": int(out.nbrs.n_compactions)}
+# a full rebuild as a run does it: the old lists given up to the new ones (donated)
+rebuild = jax.jit(sim.builder.rebuild, donate_argnums=0)
+pos, h = jnp.array(out.state.pos, copy=True), jnp.array(out.state.h, copy=True)
+nbrs = out.nbrs
+del out
+nbrs = jax.block_until_ready(rebuild(nbrs, pos, h))
 t0 = time.perf_counter()
-for _ in range(3):
-    jax.block_until_ready(rebuild(out.nbrs, s.pos, s.h))
-t_rebuild = (time.perf_counter() - t0) / 3
+for _ in range(args["rebuilds"]):
+    nbrs = jax.block_until_ready(rebuild(nbrs, pos, h))
+t_rebuild = (time.perf_counter() - t0) / args["rebuilds"]
 peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
 est = memory.estimate(sim.spec, n, sim.cfg.dim, itemsize)
 print(json.dumps({
     "n": n, "base": base, "peak": peak, "peak_setup": peak_setup, "peak_steps": peak_steps,
     "estimate": est.bytes, "t_setup": t_setup,
-    "t_step": t_step, "t_rebuild": t_rebuild, "code": int(out.status.code),
-    "overflow": bool(out.nbrs.overflow), "rebuilds": int(out.nbrs.n_rebuilds),
-    "compactions": int(out.nbrs.n_compactions), "slots": sim.spec.slots(n),
+    "t_step": t_step, "t_rebuild": t_rebuild, **counts, "slots": sim.spec.slots(n),
+    "parts": {k: getattr(est, k) for k in ("search", "lists", "passes", "state")},
 }))
 """
 
 
-def run_case(scene: str, keys: dict, steps: int) -> dict:
-    arg = json.dumps({"scene": scene, "keys": keys, "steps": steps})
+def run_case(scene: str, keys: dict, steps: int, rebuilds: int = 3) -> dict:
+    arg = json.dumps({"scene": scene, "keys": keys, "steps": steps, "rebuilds": rebuilds})
     t0 = time.perf_counter()
     proc = subprocess.run(
         [sys.executable, "-c", CASE, arg], capture_output=True, text=True, check=False
@@ -107,15 +111,32 @@ def run_case(scene: str, keys: dict, steps: int) -> dict:
     return out
 
 
+def case_keys(args, n: int) -> dict:
+    """The scene keys of the case with ``n`` particles (``--set`` values parsed as JSON where
+    they look like numbers, booleans or null)."""
+    keys = {"dim": args.dim, "n": n, "n_ngb": args.n_ngb, "dtype": "float32"}
+    for kv in args.set:
+        k, v = kv.split("=", 1)
+        keys[k] = json.loads(v) if v[:1].isdigit() or v in ("true", "false", "null") else v
+    return keys
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--dim", type=int, default=2)
     ap.add_argument("--n-ngb", type=float, default=30)
     ap.add_argument("--n", type=int, nargs="+", default=[10_000, 100_000])
     ap.add_argument("--steps", type=int, default=20)
+    ap.add_argument("--rebuilds", type=int, default=3, help="timed rebuilds (after one warm-up)")
     ap.add_argument("--scene", default="slab")
     ap.add_argument("--set", action="append", default=[], help="extra scene key=value")
+    ap.add_argument("--json", action="store_true", help="one JSON object per case, no table")
     args = ap.parse_args(argv)
+    if args.json:
+        for n in args.n:
+            r = run_case(args.scene, case_keys(args, n), args.steps, args.rebuilds)
+            print(json.dumps(r), flush=True)
+        return 0
     print(
         "| dim | N_ngb | N | start-up GB | peak GB (set-up / steps / with a rebuild) "
         "| (peak - start-up) / N | estimate / measured | set-up s | s / step | rebuild / step |"
@@ -123,11 +144,7 @@ def main(argv=None) -> int:
     print("|---|---|---|---|---|---|---|---|---|---|")
     done = []
     for n in args.n:
-        keys = {"dim": args.dim, "n": n, "n_ngb": args.n_ngb, "dtype": "float32"}
-        for kv in args.set:
-            k, v = kv.split("=", 1)
-            keys[k] = json.loads(v) if v[:1].isdigit() or v in ("true", "false", "null") else v
-        r = run_case(args.scene, keys, args.steps)
+        r = run_case(args.scene, case_keys(args, n), args.steps, args.rebuilds)
         if "error" in r:
             print(f"| {args.dim} | {args.n_ngb:g} | {n} | failed: {r['error']} |")
             continue
@@ -140,6 +157,9 @@ def main(argv=None) -> int:
             flush=True,
         )
         done.append(r)
+    for r in done:  # what the estimate counts
+        parts = ", ".join(f"{k} {v / 1e6:.0f} MB" for k, v in r["parts"].items())
+        print(f"N = {r['n']}: estimate {r['estimate'] / 1e9:.3g} GB ({parts})")
     for a, b in zip(done, done[1:], strict=False):  # the part that grows with N
         for key in ("peak_setup", "peak_steps", "peak"):
             per = (b[key] - a[key]) / (b["n"] - a["n"])

@@ -1,11 +1,15 @@
 """The memory guard: its estimate of the cell search against XLA's own buffer assignment, and
 every path that allocates neighbour lists refused in one line when they cannot fit: set-up,
-growth after an overflow, restart, ensembles (all members at once) and the glass builder."""
+growth after an overflow, restart, ensembles (all members at once) and the glass builder; and
+(slow) the estimate against a run's measured peak memory."""
 
 import json
 import math
 import re
+import subprocess
+import sys
 import types
+from pathlib import Path
 
 import h5py
 import jax
@@ -18,7 +22,7 @@ from jaxsph.drivers.cli import main
 from jaxsph.engine import memory
 from jaxsph.engine.ensemble import setup_ensemble
 from jaxsph.engine.simulation import setup
-from jaxsph.neighbours import cell_fill, cell_search
+from jaxsph.neighbours import cell_fill, cell_search, pairs
 from jaxsph.neighbours.lists import NeighbourBuilder, plan_blocks
 from jaxsph.scenes.collision import two_slabs
 from jaxsph.scenes.glass import relax_glass
@@ -26,6 +30,13 @@ from jaxsph.scenes.glass import relax_glass
 from ._systems import set_args
 
 TINY_GB = 1e-4  # 100 kB: below any list of a few hundred particles
+
+
+def above_state_gb(n: int, itemsize: int = 8) -> float:
+    """A limit 1 MB above what a run of n particles needs before any list (its state and the
+    compilation, memory.state_estimate): the start passes, and the first neighbour list
+    (whose search buffers alone are several MB) is refused."""
+    return (memory.state_estimate(n, itemsize).bytes + 1e6) / 1e9
 
 
 @pytest.fixture(scope="module")
@@ -76,24 +87,49 @@ def test_set_up_is_refused_before_any_list_is_allocated(slabs, monkeypatch):
     pos, mass = slabs
     calls = []
     monkeypatch.setattr(NeighbourBuilder, "allocate", lambda *a: calls.append(a))
+    limit = above_state_gb(len(pos))
     with pytest.raises(ConfigError) as err:
-        setup(Config(dim=2, n_ngb=20, memory_limit_gb=TINY_GB), pos, mass, T=0.8)
+        setup(Config(dim=2, n_ngb=20, memory_limit_gb=limit), pos, mass, T=0.8)
     msg = str(err.value)
     assert "\n" not in msg and len(calls) == 0
     assert f"N = {len(pos)} needs about " in msg
-    assert f"{TINY_GB:g} GB allowed by memory_limit_gb" in msg
+    assert f"{limit:.3g} GB allowed by memory_limit_gb" in msg
 
 
 def test_cli_refuses_in_one_line_with_exit_code_2(tmp_path, capsys):
     args = set_args(
         {"dim": 2, "n": 400, "n_ngb": 20, "t_end": 1e-3, "out_every": 1e-3},
-        memory_limit_gb=TINY_GB,
+        memory_limit_gb=above_state_gb(400),
     )
     assert main(["run", "collision", *args, "--out", str(tmp_path / "o"), "--quiet"]) == 2
     lines = capsys.readouterr().err.strip().splitlines()
     assert len(lines) == 1
     n = int(re.search(r"N = (\d+) needs about [0-9.e+-]+ GB \(neighbour search", lines[0])[1])
     assert n == pytest.approx(400, rel=0.05)  # the scene's lattice layers round n
+
+
+def test_a_run_too_large_is_refused_before_its_start_is_built(tmp_path, capsys, monkeypatch):
+    # The paper's preset (3D, N = 1e5, float32) under a 0.5 GB limit: its state and the
+    # compilation alone need more (memory.state_estimate), so the command line refuses in one
+    # line before the glass is relaxed (none is written to the cache) or any list is searched.
+    monkeypatch.setenv("JAXSPH_CACHE_DIR", str(tmp_path / "cache"))
+    out = ["--out", str(tmp_path / "o"), "--quiet"]
+    args = ["run", "spinodal", "--preset", "paper", "--set", "memory_limit_gb=0.5", *out]
+    assert main(args) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    least = memory.state_estimate(100_000, 4).bytes / 1e9
+    assert len(lines) == 1 and f"N = 100000 needs at least {least:.3g} GB" in lines[0]
+    assert "before any neighbour list), 0.5 GB allowed by memory_limit_gb" in lines[0]
+    assert not list((tmp_path / "cache").glob("glass_*"))
+
+
+def test_the_start_check_never_refuses_what_the_list_check_admits(started):
+    # state_estimate is the least any list could add to: every full estimate of the same run
+    # (one member or three) is at least as large, so the early refusal is never the only one
+    sim, _ = started
+    for members in (1, 3):
+        least = memory.state_estimate(sim.n, 8, members).bytes
+        assert 0 < least <= memory.estimate(sim.spec, sim.n, 2, 8, members).bytes
 
 
 def test_growth_allocation_is_checked(started):
@@ -126,7 +162,7 @@ def test_ensemble_counts_every_member(slabs):
     # The guard's figure for m members, written out here from the list layout (not taken
     # from memory.estimate): the compilation's fixed part once plus the fitted factor times
     # m members' buffers, each member's counted as lists slots x 4 bytes (an int32 index per
-    # slot; the mask is computed from it), pass temporaries slots x PASS_BYTES_PER_FLOAT
+    # slot; the mask is computed from it), pass temporaries swept slots x PASS_BYTES_PER_FLOAT
     # float64s, state N x STATE_FLOATS float64s and the one-level search the fill's figure
     # (checked against XLA's buffer assignment above). A limit at 2.5 members' figure: three
     # members are refused at once, and the refusal reports three members' figure and the
@@ -139,7 +175,9 @@ def test_ensemble_counts_every_member(slabs):
     assert not spec.two_level and not spec.split
     n, slots, itemsize = len(pos), spec.slots(len(pos)), 8  # float64
     lists = 4 * slots
-    passes = slots * memory.PASS_BYTES_PER_FLOAT * itemsize
+    # a pass sweeps a block's rows ROW_CHUNK at a time: its temporaries hold that many rows
+    swept = sum(min(r, pairs.ROW_CHUNK) * k for r, k in spec.layout(n))
+    passes = swept * memory.PASS_BYTES_PER_FLOAT * itemsize
     state = n * memory.STATE_FLOATS * itemsize
     search = cell_fill.fill_bytes(spec.grid, n, slots)
     per_member = search + lists + passes + state
@@ -227,3 +265,24 @@ def test_a_sharded_run_is_guarded_per_device(started):
 def test_memory_limit_is_validated():
     with pytest.raises(ConfigError, match=r"^invalid memory_limit_gb = 0: allowed None or > 0"):
         Config(memory_limit_gb=0).validate()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("compact_skin", ["null", "0.03"])
+def test_estimate_is_within_a_quarter_of_the_measured_peak(compact_skin):
+    # The guard's figure against what a run really holds: a 2D slab of 1e4 particles in its
+    # vapour (float32, N_ngb 30), set up and stepped in a fresh process as the command line
+    # runs it (benchmarks/memory_scaling.py); the peak resident memory above the process's
+    # start-up must lie within 25 % of the estimate, one level and two levels. The estimate
+    # is a fit of measured peaks (docs/performance.md), so this is the check that the fit
+    # still describes the code: a change that holds more memory, or frees much, fails it.
+    script = Path(__file__).resolve().parents[1] / "benchmarks" / "memory_scaling.py"
+    cmd = [sys.executable, str(script), "--json", "--n", "10000", "--steps", "5"]
+    proc = subprocess.run(
+        [*cmd, "--set", f"compact_skin={compact_skin}"],
+        capture_output=True, text=True, check=True, timeout=1500,
+    )  # fmt: skip
+    r = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert "error" not in r, r
+    above = r["peak"] - r["base"]
+    assert 0.75 * above <= r["estimate"] <= 1.25 * above, (r["estimate"], above)

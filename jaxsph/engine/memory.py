@@ -7,7 +7,9 @@ A run's memory above the start-up is dominated by its neighbour machinery, sized
   chunks' packed pairs (the standing big list) and the sort by cell;
 - the compact list's row blocks, sum_b N_b K_b slots (a 4-byte index each: the mask is
   computed; twice over with the cohesion option's short list), and the per-pair temporaries
-  of the passes over them (about ``PASS_BYTES`` floats per slot);
+  of the passes over them (about ``PASS_BYTES_PER_FLOAT`` floats per slot of the rows a pass
+  holds at once: a block's rows up to :data:`~jaxsph.neighbours.pairs.ROW_CHUNK`, since
+  larger blocks are swept in pieces of that many rows);
 - the state and its copies through a step (``STATE_FLOATS`` floats per particle).
 
 The parts are counted from the static sizes; their sum times ``PEAK_FACTOR`` plus
@@ -15,7 +17,9 @@ The parts are counted from the static sizes; their sum times ``PEAK_FACTOR`` plu
 one level) is a fit to the measured peak resident memory above start-up (see
 docs/performance.md, "Memory per particle", for the measurements and the ratios).
 :func:`guard` is called before every fresh allocation: set-up, growth after an overflow,
-restart, ensembles (``members`` at once) and the glass builder.
+restart, ensembles (``members`` at once) and the glass builder; :func:`guard_start` before a
+start is built at all (the command line's runs and :func:`~jaxsph.engine.simulation.setup`),
+so that a run too large for the machine is refused within seconds.
 
 A run sharded over D devices (:func:`jaxsph.engine.simulation.shard`) splits its lists, pass
 temporaries and state over them and keeps the search on each (counted whole, per device). On
@@ -35,6 +39,7 @@ import numpy as np
 from jaxsph.config import ConfigError, run_dtype
 from jaxsph.neighbours.cell_fill import fill_bytes
 from jaxsph.neighbours.cell_search import Grid, search_bytes
+from jaxsph.neighbours.pairs import ROW_CHUNK
 
 #: Floats of per-pair temporaries per compact-list slot in the densest pass.
 PASS_BYTES_PER_FLOAT = 6
@@ -100,7 +105,7 @@ def estimate(
     lists = slots * 4
     if spec.two_level:  # the standing big list is held between rebuilds
         lists += -(-n // grid.chunk) * (grid.pair_cap + grid.extra_cap) * 8
-    passes = slots * PASS_BYTES_PER_FLOAT * itemsize
+    passes = swept_slots(spec, n) * PASS_BYTES_PER_FLOAT * itemsize
     state = n * STATE_FLOATS * itemsize
     # every member holds its own lists and state, and a rebuild under the ensemble's vmap
     # searches for all members at once; the compilation is shared
@@ -119,6 +124,34 @@ def estimate(
     return Estimate(
         int(total), n, members, search, lists, passes, state, itemsize, devices, per_device
     )
+
+
+def swept_slots(spec, n: int) -> int:
+    """Slots whose pass temporaries are live at once: every block's rows up to
+    :data:`~jaxsph.neighbours.pairs.ROW_CHUNK` (a larger block is swept in pieces of that many
+    rows) times its width, summed over the blocks of every list."""
+    return sum(min(r, ROW_CHUNK) * k for layout in spec.layouts(n) for r, k in layout)
+
+
+def state_estimate(n: int, itemsize: int, members: int = 1) -> Estimate:
+    """The least :func:`estimate` gives for ``members`` runs of ``n`` particles whatever their
+    lists: the fixed part and the state only, with whichever list scheme's fit gives less.
+    Every full estimate is at least this, so a run it refuses would be refused later too."""
+    state = n * STATE_FLOATS * itemsize
+    least = min(
+        FIXED_BYTES + PEAK_FACTOR * members * state,
+        ONE_LEVEL_FIXED_BYTES + ONE_LEVEL_PEAK_FACTOR * members * state,
+    )
+    return Estimate(int(least), n, members, 0, 0, 0, state, itemsize)
+
+
+def guard_start(cfg, n: int, members: int = 1, itemsize: int | None = None) -> Estimate:
+    """:func:`check` of :func:`state_estimate` against ``cfg.memory_limit_gb``: called before
+    a start is built (positions, glass, first h solve), so that a run that cannot fit is
+    refused in one line within seconds, before any neighbour search."""
+    if itemsize is None:
+        itemsize = run_dtype().itemsize
+    return check(state_estimate(n, itemsize, members), cfg.memory_limit_gb)
 
 
 def available_bytes(devices=None) -> int:
@@ -158,6 +191,13 @@ def check(est: Estimate, limit_gb: float | None = None, devices=None) -> Estimat
         return est
     have = "available" if limit_gb is None else "allowed by memory_limit_gb"
     who = f"N = {est.n}" if est.members == 1 else f"{est.members} members of N = {est.n}"
+    if est.search == est.lists == est.passes == 0:  # a state_estimate: before any list
+        raise ConfigError(
+            f"{who} needs at least {_gb(est.bytes)} (state {_gb(est.state)} and compilation, "
+            f"before any neighbour list), {_gb(limit)} {have}: use fewer particles"
+            f"{', float32' if est.itemsize > 4 else ''}"
+            f"{' or fewer members' if est.members > 1 else ''} or set memory_limit_gb"
+        )
     if est.devices > 1:
         who += f" on {est.devices} devices"
         have += " per device" if est.per_device else ""
@@ -215,5 +255,8 @@ __all__ = [
     "estimate",
     "guard",
     "guard_search",
+    "guard_start",
     "search_estimate",
+    "state_estimate",
+    "swept_slots",
 ]
