@@ -366,7 +366,7 @@ def _enable_dtype(dtype: str) -> None:
     cache is already configured."""
     import jax
 
-    from jaxsph.scenes.glass import default_cache_dir
+    from jaxsph.io.cache_dir import default_cache_dir
 
     if dtype == "float64":
         jax.config.update("jax_enable_x64", True)

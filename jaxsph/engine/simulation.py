@@ -17,7 +17,7 @@ import jax.numpy as jnp
 from jaxsph.config import Config, ConfigError, Params, run_dtype
 from jaxsph.core.state import State
 from jaxsph.engine import errors, host_loop
-from jaxsph.engine.memory import guard_search
+from jaxsph.engine.memory import guard_search, guard_start
 from jaxsph.engine.placement import on_host, on_mesh, pick_devices, place_particles
 from jaxsph.engine.scan import make_chunk
 from jaxsph.engine.sizing import builder as shared_builder
@@ -211,6 +211,7 @@ def setup(cfg: Config, pos, mass, *, vel=None, u=None, T=None, ids=None, dtype=N
     if dim != cfg.dim:
         raise ConfigError(f"invalid pos: {dim}-dimensional positions for dim = {cfg.dim}")
     cfg.validate(n)  # the nominal support is under half the box
+    guard_start(cfg, n, itemsize=dtype.itemsize)  # refused before any neighbour search
     params = cfg.params(dtype) if params is None else jax.tree.map(_as(dtype), params)
     mass = jnp.broadcast_to(jnp.asarray(mass, dtype), (n,))
     spec, nbrs, dens = initial_density(cfg, pos, mass, params)

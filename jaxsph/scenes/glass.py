@@ -40,7 +40,6 @@ import dataclasses
 import functools
 import hashlib
 import json
-import os
 import warnings
 from pathlib import Path
 from typing import NamedTuple
@@ -54,6 +53,7 @@ from jax_md import space
 from jaxsph.config import Config
 from jaxsph.engine.sizing import fit_neighbours, grown_spec, solve_density
 from jaxsph.io.atomic import atomic_path
+from jaxsph.io.cache_dir import default_cache_dir
 from jaxsph.neighbours.lists import NeighbourBuilder, NeighbourSpec
 from jaxsph.neighbours.pairs import map_blocks, pair_separations, row_values
 from jaxsph.physics import kernel
@@ -399,12 +399,6 @@ def density_noise(
 
 
 # --- on-disk cache -----------------------------------------------------------------------------
-
-
-def default_cache_dir() -> Path:
-    """``$JAXSPH_CACHE_DIR`` if set, else ``~/.cache/jaxsph``."""
-    env = os.environ.get("JAXSPH_CACHE_DIR")
-    return Path(env) if env else Path.home() / ".cache" / "jaxsph"
 
 
 def cache_key(
