@@ -191,7 +191,9 @@ def test_sharded_run_over_two_processes_equals_one_device(tmp_path, request):
     1e-12 (float64; as on one host, only the order of XLA's partitioned sums differs:
     measured 1.5e-14): 32 steps of the 2D run with thermostat, conduction and viscosity
     through 3 neighbour rebuilds, and a list too narrow for its start whose overflow both
-    processes redo alike; a run that fails at its first step stops with the same error."""
+    processes redo alike; a run that fails at its first step stops with the same error; and
+    the gradient of an observable through a 10-step ``rollout`` with respect to kappa and
+    alpha equals the one-device gradient within 1e-10 relative."""
     with socket.socket() as s:
         s.bind(("localhost", 0))
         port = s.getsockname()[1]
@@ -217,3 +219,7 @@ def test_sharded_run_over_two_processes_equals_one_device(tmp_path, request):
     assert int(ref["overflow.k_max"]) > 8  # the redo happened
     assert str(got["failure"]) == str(ref["failure"])
     assert "run stopped at step 1" in str(ref["failure"])
+    # reverse mode through a sharded rollout across both processes: the same arithmetic up to
+    # summation order, so within 1e-10 relative as on one host (measured there: 4e-16)
+    g, g_ref = got["gradient"], ref["gradient"]
+    assert np.all(np.abs(g_ref) > 0) and float(np.max(np.abs(g / g_ref - 1.0))) <= 1e-10

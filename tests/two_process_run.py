@@ -12,8 +12,10 @@
 
 Cases: "run", 2D with thermostat, conduction and viscosity (400 particles), through at least
 one neighbour rebuild; "overflow", the same start with a list too narrow for it, whose first
-chunk overflows on the devices of both processes and is redone with a larger list; and a run
-that fails at its first step (its error message goes to OUT.npz as "failure").
+chunk overflows on the devices of both processes and is redone with a larger list; a run
+that fails at its first step (its error message goes to OUT.npz as "failure"); and the
+gradient of sum u^2 + sum v^2 after a 10-step ``rollout`` with respect to kappa and alpha
+("gradient").
 """
 
 import os
@@ -89,6 +91,22 @@ def failure(sharded: bool) -> str:
     return ""
 
 
+def gradient(sharded: bool):
+    """d(sum u^2 + sum v^2)/d(kappa, alpha) through a 10-step ``rollout`` (reverse mode), the
+    start sharded over every process's devices or not: a replicated pair of scalars."""
+    sim, carry = start(False)
+    if sharded:
+        sim, carry = jaxsph.shard(sim, carry)
+    params = CFG.params()
+
+    def f(kappa, alpha):
+        out = jaxsph.rollout(sim, carry, params._replace(kappa=kappa, alpha=alpha), 10)
+        return jax.numpy.sum(out.state.u**2) + jax.numpy.sum(out.state.vel**2)
+
+    grads = jax.jit(jax.grad(f, argnums=(0, 1)))(params.kappa, params.alpha)
+    return np.asarray([float(g) for g in grads])
+
+
 def main(out_npz: str, sharded: bool):
     arrays = {}
     for name, t_end in CASES.items():
@@ -98,6 +116,7 @@ def main(out_npz: str, sharded: bool):
         sim, carry = jaxsph.advance(sim, carry, t_end)
         arrays.update(result(name, sim, carry))
     arrays["failure"] = np.asarray(failure(sharded))
+    arrays["gradient"] = gradient(sharded)
     if not sharded or jax.process_index() == 0:
         np.savez(out_npz, **arrays)
 
