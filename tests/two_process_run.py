@@ -93,17 +93,19 @@ def failure(sharded: bool) -> str:
 
 def gradient(sharded: bool):
     """d(sum u^2 + sum v^2)/d(kappa, alpha) through a 10-step ``rollout`` (reverse mode), the
-    start sharded over every process's devices or not: a replicated pair of scalars."""
+    start sharded over every process's devices or not: a replicated pair of scalars. The
+    carry is an argument of the jitted function: across processes JAX refuses to close over
+    an array that spans other processes' devices (docs/devices.md)."""
     sim, carry = start(False)
     if sharded:
         sim, carry = jaxsph.shard(sim, carry)
     params = CFG.params()
 
-    def f(kappa, alpha):
+    def f(kappa, alpha, carry):
         out = jaxsph.rollout(sim, carry, params._replace(kappa=kappa, alpha=alpha), 10)
         return jax.numpy.sum(out.state.u**2) + jax.numpy.sum(out.state.vel**2)
 
-    grads = jax.jit(jax.grad(f, argnums=(0, 1)))(params.kappa, params.alpha)
+    grads = jax.jit(jax.grad(f, argnums=(0, 1)))(params.kappa, params.alpha, carry)
     return np.asarray([float(g) for g in grads])
 
 

@@ -47,13 +47,14 @@ PASS_BYTES_PER_FLOAT = 6
 STATE_FLOATS = 160
 #: Measured peak above start-up over the buffers counted (set-up's h solve and fits, the
 #: compaction's temporaries, copies XLA makes), and the fixed part (compiling the step): a
-#: fit to 2D slabs of 1e4, 1e5 and 1e6 particles (N_ngb 30, float32; docs/performance.md).
-PEAK_FACTOR = 2.3
-FIXED_BYTES = 500_000_000
-#: The same fit for one-level lists (filled by the search, no packing): a 2D slab of 1e4
-#: particles (N_ngb 30) and the paper's 3D configuration (1e5, N_ngb 250), float32; a 2D slab of
-#: 1e5 is then within 5 % (docs/performance.md). The counted pass temporaries overstate a
-#: one-level run's, whose set-up holds no packing temporaries: a factor below 1.
+#: fit to 2D slabs of 2e3, 1e4 and 1e5 particles (N_ngb 30, float32, lists donated as the
+#: command line runs; within 10 % of each, docs/performance.md).
+PEAK_FACTOR = 2.0
+FIXED_BYTES = 720_000_000
+#: The same fit for one-level lists (filled by the search, no packing): 2D slabs of 2e3 to
+#: 1e5 particles (N_ngb 30) and 3D lattices of 1e6 (N_ngb 64) and 1e5 (N_ngb 250, the paper's
+#: configuration), float32 (docs/performance.md). Less than the buffers counted: the set-up
+#: holds no packing temporaries, and pass temporaries are not all live at once.
 ONE_LEVEL_PEAK_FACTOR = 0.77
 ONE_LEVEL_FIXED_BYTES = 700_000_000
 
