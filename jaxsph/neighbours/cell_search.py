@@ -7,12 +7,15 @@ support reaches them, without searching that far themselves).
 
 **Cells.** The box is cut into ``cells``^d cubic cells; particles are sorted by cell index
 (row-major, the last axis fastest), so the cells z0 .. z1 of one (x, y) column are one
-contiguous range of the sorted particles. Particle i with cell side c scans the cells within
+contiguous range of the sorted particles. Particle i with cell side c looks at the cells within
 w_i = ceil(R_i / c) cells of its own: (2 w_i + 1)^(d-1) columns, each at most two contiguous
-ranges (two where the column wraps around the periodic box). A liquid particle with a small
-R_i scans 3^d cells, a vapour particle with R_i = 3c scans 7^d nearly empty ones: the work
-follows each particle's own radius. Where 2 w_i + 1 exceeds ``cells`` a column or row is
-scanned once, not twice.
+ranges (two where the column wraps around the periodic box). In each column it scans only the
+cells along the last axis that its ball reaches from its own position (none where the column
+lies farther than R_i across the other axes): about half the candidates of the whole
+(2 w_i + 1)^d stencil in 3D, the same pairs. A liquid particle with a small R_i scans about
+3^d cells, a vapour particle with R_i = 3c about 7^d nearly empty ones: the work follows each
+particle's own radius. Where 2 w_i + 1 exceeds ``cells`` a column or row is scanned once, not
+twice, and that axis is not trimmed.
 
 **Chunks.** Rows (in cell order, so a chunk is a compact region) are processed ``chunk`` at a
 time by ``lax.map``. A chunk's cell columns are laid out flat, row after row, in a buffer of
@@ -121,32 +124,64 @@ def _expand(count, cap: int):
     return item, jnp.arange(cap, dtype=jnp.int32) - offset[item], total
 
 
-def _ranges(coords, w, real, cell_start, grid: Grid, dim: int):
+def _ranges(coords, frac, reach, w, real, cell_start, grid: Grid, dim: int):
     """The sorted-particle ranges a chunk's rows scan: (row, start, length) [col_cap * 2] and
-    the number of cell columns. Row i scans side_i^(d-1) columns, side_i = min(2 w_i + 1,
-    cells) (a column or row of the grid once, never twice), each one or two contiguous
-    ranges of side_i cells along the last axis."""
+    the number of cell columns. Row i enumerates side_i^(d-1) columns, side_i = min(2 w_i + 1,
+    cells) (a column or row of the grid once, never twice), and scans in each the cells along
+    the last axis that its ball can reach: one or two contiguous ranges (:func:`_trim`)."""
     n_c = grid.cells
     side = jnp.minimum(2 * w + 1, n_c)
     row, k, total = _expand(jnp.where(real, side ** (dim - 1), 0), grid.col_cap)
     wr, sr = w[row], side[row]
-    outer = []
+    wraps = 2 * wr + 1 > n_c  # the row's stencil covers a whole axis: no trimming there
+    outer, d2 = [], jnp.zeros(row.shape, frac.dtype)
     for m in range(dim - 1):  # the column's offsets: the base-side digits of k, minus w
-        outer.append(jnp.mod(coords[row, m] + k % sr - wr, n_c))
+        o = k % sr - wr
+        outer.append(jnp.mod(coords[row, m] + o, n_c))
+        u = frac[row, m]
+        gap = jnp.maximum(jnp.maximum(o - u, u - o - 1), 0).astype(frac.dtype)
+        d2 = d2 + jnp.where(wraps, 0, gap * gap)
         k = k // sr
     base = jnp.zeros_like(row)
     for o in outer:
         base = base * n_c + o
     base = base * n_c
-    z_lo = jnp.mod(coords[row, dim - 1] - wr, n_c)
-    len1 = jnp.minimum(sr, n_c - z_lo)
-    len2 = sr - len1
+    lo, length = _trim(frac[row, dim - 1], reach[row], d2, wr, sr, wraps)
+    z_lo = jnp.mod(coords[row, dim - 1] + lo, n_c)
+    len1 = jnp.minimum(length, n_c - z_lo)
+    len2 = length - len1
     s1, e1 = cell_start[base + z_lo], cell_start[base + z_lo + len1]
     s2, e2 = cell_start[base], cell_start[base + len2]
     used = jnp.arange(grid.col_cap) < total
     start = jnp.stack([s1, s2], -1).reshape(-1)
     count = jnp.where(used[:, None], jnp.stack([e1 - s1, e2 - s2], -1), 0).reshape(-1)
     return jnp.repeat(row, 2), start, count, total
+
+
+def _trim(u, reach, d2, w, side, wraps):
+    """The cells a column is scanned over, as (first offset from the row's cell, count).
+
+    ``u``: the row's position within its cell along the last axis, in cell sides; ``reach``:
+    its search radius in cell sides (slightly enlarged, :func:`_row_geometry`); ``d2``: the
+    squared distance, in cell sides, from the row's position to the nearest point of the
+    column across the other axes. The column's cells that the ball reaches are those
+    within h_z = sqrt(reach^2 - d2) along the last axis: offsets floor(u - h_z) ..
+    floor(u + h_z), within -w .. w; none when d2 > reach^2. A stencil that wraps the last
+    axis scans its whole column once (-w, ``side`` cells), as without trimming."""
+    hz = jnp.sqrt(jnp.maximum(reach * reach - d2, 0))
+    lo = jnp.clip(jnp.floor(u - hz).astype(jnp.int32), -w, w)
+    hi = jnp.clip(jnp.floor(u + hz).astype(jnp.int32), -w, w)
+    length = jnp.where(d2 > reach * reach, 0, hi - lo + 1)
+    return jnp.where(wraps, -w, lo), jnp.where(wraps, side, length)
+
+
+def _row_geometry(pos, radius, coords, grid: Grid):
+    """Every row's position within its cell (``frac`` [N, d], in cell sides) and its search
+    radius in cell sides, enlarged by 1e-4 (relative) plus 1e-4 so that rounding never trims a
+    cell holding a candidate the final test r^2 < R^2 keeps: the trimmed scan gives exactly
+    the pairs of the whole stencil."""
+    frac = pos / grid.side - coords.astype(pos.dtype)
+    return frac, radius / grid.side * (1.0 + 1e-4) + 1e-4
 
 
 def _pack_left(keep, values, cap: int, fill):
@@ -179,7 +214,10 @@ def chunk_candidates(rows, pos, radius, order, cell_start, coords, w, grid: Grid
     n, dim = pos.shape
     real = rows < n
     safe = jnp.where(real, rows, 0)
-    rng_row, start, count, columns = _ranges(coords[safe], w[safe], real, cell_start, grid, dim)
+    frac, reach = _row_geometry(pos[safe], radius[safe], coords[safe], grid)
+    rng_row, start, count, columns = _ranges(
+        coords[safe], frac, reach, w[safe], real, cell_start, grid, dim
+    )
     which, k, total = _expand(count, grid.cand_cap)
     u = jnp.arange(grid.cand_cap, dtype=jnp.int32)
     local = rng_row[which]
