@@ -81,7 +81,7 @@ def list_counts(pos, radius, keep_radii, grid: Grid):
     return own[:, :n], own[:, :n] + rev_count[:, :n], jnp.max(stats, axis=0)
 
 
-class _Layout:
+class Layout:
     """Where each particle's row lies in a list's flat buffer (traced arrays, static sizes)."""
 
     def __init__(self, count, layout):
@@ -174,7 +174,7 @@ def fill_lists(pos, radius, keep_radii, grid: Grid, layouts):
     static)."""
     n = pos.shape[0]
     own_count, count, _ = list_counts(pos, radius, keep_radii, grid)
-    places = [_Layout(c, lay) for c, lay in zip(count, layouts, strict=True)]
+    places = [Layout(c, lay) for c, lay in zip(count, layouts, strict=True)]
     own_pad = jnp.concatenate([own_count, jnp.zeros((own_count.shape[0], 1), jnp.int32)], 1)
 
     def body(carry, cand):

@@ -75,9 +75,9 @@ import numpy as np
 
 from jaxsph.core.batching import member_cond
 from jaxsph.neighbours.block_plan import MIN_BLOCK_GAIN, block_width, blocks_from_edges, plan_blocks
-from jaxsph.neighbours.cell_fill import fill_lists, fill_overflow
+from jaxsph.neighbours.cell_fill import Layout, fill_lists, fill_overflow
 from jaxsph.neighbours.cell_search import Grid, SearchResult, minimum_image, search
-from jaxsph.neighbours.pairs import Block, PairList
+from jaxsph.neighbours.pairs import PairList
 
 
 @dataclasses.dataclass(frozen=True)
@@ -261,12 +261,15 @@ class Packed(NamedTuple):
 
 
 def _slots(row, keep, n: int):
-    """Rank of every kept entry among the kept entries of its row (entries grouped by row),
-    and the kept count of every row ([n + 1], the last for the unused row n)."""
+    """Rank of every kept entry among the kept entries of its row (entries grouped by row:
+    each row's entries one contiguous run), and the kept count of every row ([n + 1], the
+    last for the unused row n)."""
     keep = keep.astype(jnp.int32)
-    before = jnp.cumsum(keep, dtype=jnp.int32) - keep
-    first = jax.ops.segment_min(before, row, num_segments=n + 1)
-    return before - first[row], jax.ops.segment_sum(keep, row, num_segments=n + 1)
+    before = jax.lax.associative_scan(jnp.add, keep) - keep
+    at = jnp.arange(row.shape[0], dtype=jnp.int32)
+    head = jnp.concatenate([jnp.ones((1,), bool), row[1:] != row[:-1]])
+    first = jax.lax.associative_scan(jnp.maximum, jnp.where(head, at, 0))  # its run starts
+    return before - before[first], jax.ops.segment_sum(keep, row, num_segments=n + 1)
 
 
 def _segments(big: SearchResult, keep_own, keep_rev, n: int):
@@ -281,39 +284,18 @@ def _segments(big: SearchResult, keep_own, keep_rev, n: int):
     return segments, (count_own + count_rev)[:n]
 
 
-def _scatter(idx, local, segments, in_rows, width):
-    """Write the kept entries of ``segments`` whose row is ``in_rows`` at (local row, slot)."""
-    for row, col, slot, keep in segments:
-        ok = keep & in_rows[row] & (slot < width)
-        r = jnp.where(ok, local[row], idx.shape[0])  # out of range: dropped
-        idx = idx.at[r, slot].set(col, mode="drop")
-    return idx
-
-
 def _pack_blocks(segments, count, layout, n: int):
-    """(PairList, sorted counts, overflow of a block) of the kept entries of ``segments``."""
-    self_idx = jnp.arange(n, dtype=jnp.int32)
-    every = jnp.ones((n + 1,), bool).at[n].set(False)
-    if len(layout) == 1:
-        width = layout[0][1]
-        idx = jnp.broadcast_to(self_idx[:, None], (n, width))
-        local = jnp.concatenate([self_idx, jnp.array([n], jnp.int32)])
-        idx = _scatter(idx, local, segments, every, width)
-        return PairList((Block(None, idx),), None), jnp.sort(count), count.max() > width
-    order = jnp.argsort(count, stable=True).astype(jnp.int32)
-    ranked = count[order]
-    rank = jnp.full((n + 1,), n, jnp.int32).at[order].set(self_idx)
-    blocks, over, start = [], jnp.zeros((), bool), 0
-    for rows_b, width in layout:
-        rows = order[start : start + rows_b]
-        local = rank - start
-        in_rows = (local >= 0) & (local < rows_b)
-        idx = jnp.broadcast_to(rows[:, None], (rows_b, width))
-        idx = _scatter(idx, local, segments, in_rows, width)
-        blocks.append(Block(rows, idx))
-        over = over | (ranked[start + rows_b - 1] > width)
-        start += rows_b
-    return PairList(tuple(blocks), rank[:n]), ranked, over
+    """(PairList, sorted counts, overflow of a block) of the kept entries of ``segments``:
+    rows ranked by count (:class:`~jaxsph.neighbours.cell_fill.Layout`), every kept entry
+    written at its row's base plus its slot in one flat buffer of all the blocks' slots (one
+    scatter per segment), the blocks cut from it."""
+    place = Layout(count, layout)
+    bufs = place.empty()
+    for row, col, slot, keep in segments:
+        ok = keep & (slot < place.width[row])  # row n (unused entries) has width 0
+        bufs = place.write(bufs, jnp.where(ok, place.base[row] + slot, place.total), col)
+    pairs, over = place.blocks(bufs)
+    return pairs, place.ranked, over
 
 
 def _within(big: SearchResult, pos, h, scale, skin, box):
