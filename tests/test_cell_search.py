@@ -54,6 +54,29 @@ def test_search_finds_exactly_the_pairs_of_an_all_pairs_search(dim, n, scale):
     np.testing.assert_array_equal(listed.astype(bool), want)
 
 
+@pytest.mark.parametrize("dim", [2, 3])
+def test_trimmed_columns_keep_the_pairs_at_the_rim(dim):
+    # a lattice with radii at lattice distances (many pairs at r = R_i up to rounding): the
+    # per-column trimming of the scanned cells must keep every pair that the final test
+    # r^2 < R_i^2 keeps, compared with an all-pairs search in the same arithmetic
+    per_side = 12
+    a = 1.0 / per_side
+    axes = np.meshgrid(*[np.arange(per_side) * a] * dim, indexing="ij")
+    pos = jnp.asarray(np.stack([x.ravel() for x in axes], 1), jnp.float32)
+    n = pos.shape[0]
+    shells = np.sqrt(np.array([2.0, 3.0, 4.0, 5.0]))
+    radius = jnp.asarray(a * shells[np.arange(n) % len(shells)], jnp.float32)
+    grid = cell_search.plan_grid(pos, radius, 1.0)
+    res = jax.jit(cell_search.search, static_argnames="grid")(pos, radius, grid)
+    assert not bool(res.overflow(grid))
+    d = minimum_image(pos[:, None, :] - pos[None, :, :], 1.0)
+    r2 = np.asarray(sum(d[..., k] ** 2 for k in range(dim)))
+    own = (r2 < np.asarray(radius * radius)[:, None]) & ~np.eye(n, dtype=bool)
+    listed = _listed(res, n)
+    assert int(np.sum(listed > 1)) == 0
+    np.testing.assert_array_equal(listed.astype(bool), own | own.T)
+
+
 def test_overflow_of_each_buffer_is_reported():
     rng = np.random.default_rng(0)
     pos = rng.uniform(0.0, 1.0, (800, 2))
