@@ -51,11 +51,12 @@ STATE_FLOATS = 160
 #: command line runs; within 10 % of each, docs/performance.md).
 PEAK_FACTOR = 2.0
 FIXED_BYTES = 720_000_000
-#: The same fit for one-level lists (filled by the search, no packing): 2D slabs of 2e3 to
-#: 1e5 particles (N_ngb 30) and 3D lattices of 1e6 (N_ngb 64) and 1e5 (N_ngb 250, the paper's
-#: configuration), float32 (docs/performance.md). Less than the buffers counted: the set-up
-#: holds no packing temporaries, and pass temporaries are not all live at once.
-ONE_LEVEL_PEAK_FACTOR = 0.77
+#: The same fit for one-level lists (filled by the search, no packing): 2D slabs of 1e4 to
+#: 1e6 particles (N_ngb 30) and 3D lattices of 1e6 (N_ngb 64) and 1e5 (N_ngb 250, the paper's
+#: configuration), float32, each within 25 % (docs/performance.md). Less than the buffers
+#: counted: the set-up holds no packing temporaries, and pass temporaries are not all live at
+#: once.
+ONE_LEVEL_PEAK_FACTOR = 0.85
 ONE_LEVEL_FIXED_BYTES = 700_000_000
 
 _GB = 1e9
