@@ -18,11 +18,11 @@ from typing import Any
 import jax
 import numpy as np
 
-from jaxsph.config import MEMBER_FIELDS, ConfigError, run_dtype
+from jaxsph.config import MEMBER_FIELDS, ConfigError
 from jaxsph.drivers import run
-from jaxsph.engine import ensemble, memory
+from jaxsph.engine import ensemble
 from jaxsph.engine.errors import SimulationError
-from jaxsph.scenes.registry import Scene, split
+from jaxsph.scenes.registry import Scene
 
 #: Config fields that may differ between batched members (they are step parameters, not
 #: structure); the rest must agree.
@@ -42,11 +42,7 @@ def run_members(
     **Returns:** one :class:`~jaxsph.drivers.run.RunResult` per member, in order.
     """
     started = _time.perf_counter()
-    # the members that cannot fit together are refused before their starts are built
-    first = dict(members[0][1])
-    cfg, keys = split(first)
-    itemsize = run_dtype(first["dtype"]).itemsize
-    memory.guard_start(cfg, int(keys["n"]), len(members), itemsize)
+    run.refuse_too_large(members[0][1], len(members))  # before their starts are built
     run.report_stage(progress, run.STAGE_BUILD)
     setups = [scene.build(dict(p)) for _, p in members]
     cfg = _common_config(setups)

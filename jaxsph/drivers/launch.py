@@ -13,9 +13,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from jaxsph.config import run_dtype
 from jaxsph.drivers import batched_run, report, run
-from jaxsph.engine import memory
 from jaxsph.scenes import registry
 
 
@@ -58,9 +56,7 @@ def _build_and_run(spec, params, outdir, progress, on_start=None) -> run.RunResu
     """Build the scene's start (the glass may be relaxed here) and run it; the wall time
     includes the build."""
     started = _time.perf_counter()
-    # a run that cannot fit is refused before its start (glass, lattice) is built
-    cfg, scene_keys = registry.split(params)
-    memory.guard_start(cfg, int(scene_keys["n"]), itemsize=run_dtype(params["dtype"]).itemsize)
+    run.refuse_too_large(params)  # before its start (glass, lattice) is built
     run.report_stage(progress, run.STAGE_BUILD)
     return run.run(
         spec.build(params), outdir, progress=progress, started=started, on_start=on_start

@@ -396,6 +396,13 @@ def _require_restartable(t_end: float, t_now: float) -> None:
 # Small helpers
 
 
+def refuse_too_large(params: Mapping[str, Any], members: int = 1) -> None:
+    """Refuse, in one line, ``members`` runs of resolved scene ``params`` whose state alone
+    cannot fit (:func:`jaxsph.engine.memory.guard_start`): called before a start is built."""
+    cfg, keys = registry.split(params)
+    memory.guard_start(cfg, int(keys["n"]), members, run_dtype(params["dtype"]).itemsize)
+
+
 def refuse_existing(outdir: Path) -> None:
     """Refuse to start a new run in a directory that already holds one."""
     names = (CHECKPOINT_NAME, RUN_INFO_NAME, SWEEP_INFO_NAME, "series.csv")
@@ -445,6 +452,7 @@ __all__ = [
     "jsonable",
     "read_json",
     "refuse_existing",
+    "refuse_too_large",
     "run",
     "write_json",
     "snapshot_parameters",
